@@ -1,0 +1,37 @@
+# flexarm: derive -> generated -> runtime.  `make run` sets up and runs the main job; `make test` tests.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+N      ?= 2
+QUICK  ?= 0
+OUT    ?= out
+
+.PHONY: all setup run derive test bench clean
+
+all: run
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test]"
+	touch $@
+
+setup: $(VENV)/.installed
+
+## main job: case 3B on the shipped default arm, figure and metrics under $(OUT)/
+run: setup
+	$(VENV)/bin/flexarm frequencies --n 2
+
+## regenerate generated/n$(N) from the SymPy derivation
+derive: setup
+	$(VENV)/bin/flexarm derive --n $(N)
+
+test: setup
+	$(PY) -m pytest -q
+
+bench: setup
+	$(PY) bench/run.py $(if $(filter 1,$(QUICK)),--quick,)
+
+clean:
+	rm -rf $(OUT) build *.egg-info .pytest_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +
