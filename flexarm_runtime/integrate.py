@@ -1,0 +1,183 @@
+"""Integrate a closed loop given as CasADi SX expressions, with switching events and divergence.
+
+A :class:`ContinuousLoop` is an autonomous ODE ``x' = f(x, p)`` (the command
+generator is part of the state) with named algebraic outputs and an optional
+event function; :func:`run_continuous` integrates it on a fixed output grid
+with CVODES (compiled Jacobian from CasADi's AD), locates the first time the
+event function reaches zero by bisection to :data:`EVENT_TOL` seconds, and
+turns a failing or diverging integration into an outcome with its time.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["ContinuousLoop", "Segment", "run_continuous", "EVENT_TOL"]
+
+#: Accuracy of a located switching instant, s.
+EVENT_TOL = 1e-6
+
+
+@dataclass
+class ContinuousLoop:
+    """``x' = f(x, p)`` with outputs ``y(x, p)`` and an event ``g(x, p)`` (stop where g <= 0).
+
+    Parameters
+    ----------
+    x, p : casadi.SX
+        State and parameter symbols.
+    ode : casadi.SX
+        Right-hand side, same size as x.
+    outputs : dict[str, casadi.SX]
+        Named signals recorded on the grid (torques, command, tip deflections ...).
+    event : casadi.SX, optional
+        Scalar; the run stops the first time it is <= 0.
+    bound : casadi.SX
+        Scalar that must stay < 1 for the state to count as physical.
+    """
+
+    x: ca.SX
+    p: ca.SX
+    ode: ca.SX
+    outputs: dict
+    bound: ca.SX
+    event: ca.SX | None = None
+    rtol: float = 1e-10
+    atol: float = 1e-10
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def _fun(self, name):
+        if name not in self._cache:
+            if name == "out":
+                f = ca.Function("out", [self.x, self.p], list(self.outputs.values()))
+            elif name == "check":
+                g = self.event if self.event is not None else ca.SX(1.0)
+                f = ca.Function("check", [self.x, self.p], [g, self.bound])
+            else:
+                raise KeyError(name)
+            self._cache[name] = f
+        return self._cache[name]
+
+    def grid_integrator(self, dt: float, steps: int) -> ca.Function:
+        key = ("grid", dt, steps)
+        if key not in self._cache:
+            dae = {"x": self.x, "p": self.p, "ode": self.ode}
+            opts = {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 200000,
+                    "print_stats": False}
+            self._cache[key] = ca.integrator("grid", "cvodes", dae, 0.0,
+                                             list(dt * np.arange(1, steps + 1)), opts)
+        return self._cache[key]
+
+    def span_integrator(self) -> ca.Function:
+        """x(T) from x(0) for a duration T given as the last parameter (time-scaled ODE)."""
+        if "span" not in self._cache:
+            T = ca.SX.sym("T")
+            dae = {"x": self.x, "p": ca.vertcat(self.p, T), "ode": T * self.ode}
+            opts = {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 200000}
+            self._cache["span"] = ca.integrator("span", "cvodes", dae, 0.0, 1.0, opts)
+        return self._cache["span"]
+
+    def evaluate_outputs(self, X: np.ndarray, P: np.ndarray) -> dict:
+        """Outputs at the columns of X (nx, N) -> dict name -> (N, size)."""
+        f = self._fun("out").map(X.shape[1])
+        vals = f(X, np.repeat(P[:, None], X.shape[1], axis=1))
+        vals = vals if isinstance(vals, (list, tuple)) else [vals]
+        return {name: np.array(v).T for name, v in zip(self.outputs, vals)}
+
+    def check(self, X: np.ndarray, P: np.ndarray):
+        f = self._fun("check").map(X.shape[1])
+        g, b = f(X, np.repeat(P[:, None], X.shape[1], axis=1))
+        return np.array(g).ravel(), np.array(b).ravel()
+
+
+@dataclass
+class Segment:
+    """Grid samples of one run: times (N,), states (N, nx); ``stop`` says why it ended."""
+
+    t: np.ndarray
+    X: np.ndarray
+    stop: str                   # "end", "event" or "unbounded"
+    t_stop: float
+    x_stop: np.ndarray | None
+
+
+def _advance(loop: ContinuousLoop, x0, P, T):
+    try:
+        x = np.array(loop.span_integrator()(x0=x0, p=np.append(P, T))["xf"]).ravel()
+    except RuntimeError:
+        return None
+    return x if np.all(np.isfinite(x)) else None
+
+
+def _locate_event(loop: ContinuousLoop, x0, P, t0, dt):
+    """Bisection for the first g <= 0 in (t0, t0 + dt] starting from x0 at t0."""
+    lo, hi = 0.0, dt
+    x_hi = _advance(loop, x0, P, hi)
+    while hi - lo > EVENT_TOL:
+        mid = 0.5 * (lo + hi)
+        x_mid = _advance(loop, x0, P, mid)
+        g, _ = loop.check(x_mid[:, None], P)
+        if g[0] <= 0:
+            hi, x_hi = mid, x_mid
+        else:
+            lo = mid
+    return t0 + hi, x_hi
+
+
+def _locate_failure(loop: ContinuousLoop, x0, P, t0, dt, steps):
+    """First grid time in the chunk where integration fails or leaves the bounds."""
+    x = x0
+    for i in range(1, steps + 1):
+        x = _advance(loop, x, P, dt)
+        if x is None:
+            return t0 + i * dt
+        _, b = loop.check(x[:, None], P)
+        if not b[0] < 1:
+            return t0 + i * dt
+    return t0 + steps * dt
+
+
+def run_continuous(loop: ContinuousLoop, x0: np.ndarray, P: np.ndarray, t0: float, t_end: float,
+                   dt: float = 1e-3, chunk: int = 250, use_event: bool = True) -> Segment:
+    """Integrate from (t0, x0) to t_end on a grid of spacing dt, or until the event or divergence.
+
+    Returns the grid samples including the start; on an event, ``x_stop`` is the
+    state at the located instant ``t_stop`` (not on the grid).
+    """
+    n_total = int(round((t_end - t0) / dt))
+    ts, xs = [t0], [np.asarray(x0, float)]
+    x, t, done = np.asarray(x0, float), t0, 0
+    if use_event and loop.event is not None:
+        g0, _ = loop.check(x[:, None], P)
+        if g0[0] <= 0:
+            return Segment(np.array(ts), np.array(xs), "event", t0, x)
+    while done < n_total:
+        steps = min(chunk, n_total - done)
+        try:
+            X = np.array(loop.grid_integrator(dt, steps)(x0=x, p=P)["xf"])
+            ok = np.all(np.isfinite(X))
+        except RuntimeError:
+            ok = False
+        if ok:
+            g, b = loop.check(X, P)
+            bad = np.flatnonzero(~(b < 1))
+            if bad.size:
+                t_fail = t + (bad[0] + 1) * dt
+                ts.extend(t + dt * np.arange(1, bad[0] + 1)); xs.extend(X[:, :bad[0]].T)
+                return Segment(np.array(ts), np.array(xs), "unbounded", t_fail, None)
+            hit = np.flatnonzero(g <= 0) if (use_event and loop.event is not None) else []
+            if len(hit):
+                i = hit[0]
+                x_prev = x if i == 0 else X[:, i - 1]
+                t_prev = t + i * dt
+                ts.extend(t + dt * np.arange(1, i + 1)); xs.extend(X[:, :i].T)
+                t_ev, x_ev = _locate_event(loop, x_prev, P, t_prev, dt)
+                return Segment(np.array(ts), np.array(xs), "event", t_ev, x_ev)
+            ts.extend(t + dt * np.arange(1, steps + 1)); xs.extend(X.T)
+            x, t, done = X[:, -1], t + steps * dt, done + steps
+        else:
+            t_fail = _locate_failure(loop, x, P, t, dt, steps)
+            return Segment(np.array(ts), np.array(xs), "unbounded", t_fail, None)
+    return Segment(np.array(ts), np.array(xs), "end", t, x)
