@@ -95,6 +95,5 @@ def adaptive_law(design: AdaptiveDesign, e: ca.SX, e_d: ca.SX, beta_hat: ca.SX, 
     Pi = ca.dot(beta_hat, regressor)
     alpha = 2 * ca.DM(design.BtP) @ ca.vertcat(e, e_d)          # (5.12)
     eta = Pi * alpha / eps                                        # 2 Pi B^T P e / eps
-    n_eta = _norm(eta)
-    nu = ca.if_else(n_eta <= 1, eta, eta / n_eta)                 # sat of (5.13)
+    nu = eta / ca.fmax(1, _norm(eta))                             # sat of (5.13)
     return -Pi * nu, ca.DM(np.asarray(design.N)) * regressor * _norm(alpha)
