@@ -33,8 +33,10 @@ DIGITS = 30
 def clamped_free_roots(n: int) -> tuple[mpmath.mpf, ...]:
     """The first ``n`` positive roots b of ``cos(b) cosh(b) = -1``.
 
-    Each root is bracketed in ((j - 1/2) pi, j pi) and refined by mpmath's
-    bisection-Anderson solver, so no value is typed in.
+    The j-th root lies within about exp(-(j - 1/2) pi) of (j - 1/2) pi (above it
+    for odd j, below for even j); it is bracketed in ((j - 1) pi, j pi), where
+    cos(b) cosh(b) + 1 changes sign once, and refined by mpmath's Anderson
+    solver, so no value is typed in.
     """
     if int(n) != n or n < 1:
         raise ValueError(f"n must be an integer >= 1, got {n!r}")
@@ -42,9 +44,7 @@ def clamped_free_roots(n: int) -> tuple[mpmath.mpf, ...]:
         f = lambda b: mpmath.cos(b) * mpmath.cosh(b) + 1  # noqa: E731
         roots = []
         for j in range(1, int(n) + 1):
-            lo, hi = (j - 0.5) * mpmath.pi, j * mpmath.pi
-            if j == 1:
-                lo = mpmath.mpf(1)
+            lo, hi = (j - 1) * mpmath.pi + mpmath.mpf("0.1"), j * mpmath.pi
             roots.append(mpmath.findroot(f, (lo, hi), solver="anderson"))
         return tuple(roots)
 

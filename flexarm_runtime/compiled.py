@@ -68,10 +68,20 @@ class CompiledFunction:
         Each input is either ``(npts, size)`` (one row per point) or ``(size,)``
         (the same for every point).  Outputs are ``(npts, rows, cols)``.
         """
-        npts = max((a.shape[0] for a in args if np.ndim(a) == 2), default=1)
+        if len(args) != len(self.inputs):
+            raise ValueError(f"{self.name}.batch takes {len(self.inputs)} inputs, got {len(args)}")
+        rows = {np.shape(a)[0] for a in args if np.ndim(a) == 2}
+        if len(rows) > 1:
+            raise ValueError(f"{self.name}.batch: 2-D inputs must have the same number of rows "
+                             f"(points), got {sorted(rows)}")
+        npts = rows.pop() if rows else 1
         ins, strides = [], []
-        for a, (_, r, c) in zip(args, self.inputs):
+        for a, (name, r, c) in zip(args, self.inputs):
             a = np.ascontiguousarray(a, dtype=float)
+            width = a.shape[-1] if a.ndim in (1, 2) else None
+            if width != r * c:
+                raise ValueError(f"{self.name}.batch: input {name} must be ({r * c},) or "
+                                 f"(npts, {r * c}), got shape {a.shape}")
             ins.append(a)
             strides.append(r * c if a.ndim == 2 else 0)
         outs = [np.empty((npts, c, r)) for _, r, c in self.outputs]

@@ -21,6 +21,7 @@ import numpy as np
 from .command import ReferenceModel
 from .controllers import AdaptiveDesign, adaptive_law
 from .loops import Layout, physical_bound
+from .jit import compiled
 from .model import Model
 
 __all__ = ["AdaptiveLoop", "adaptive_loop", "run_adaptive", "MAX_SUBSTEP"]
@@ -87,7 +88,7 @@ def adaptive_loop(model: Model, reference: ReferenceModel, design: AdaptiveDesig
         ca.fmax(xs["tip_max"], ca.fabs(tip_n)),
         ca.fmax(xs["err_max"], ca.fabs(z_n[0:2] - th_cn)))
     step = ca.Function("adaptive_sample", [x, p], [x_next])
-    macro = step.fold(per_record)
+    macro = compiled(step.fold(per_record))
     tip = tipf(z, ps["p_plant"])
     record = ca.Function("record", [x, p], [u, th_c, th_c_d, tip,
                                             physical_bound(tip, z, zd, ps["p_plant"])])
@@ -95,7 +96,7 @@ def adaptive_loop(model: Model, reference: ReferenceModel, design: AdaptiveDesig
 
 
 def run_adaptive(loop: AdaptiveLoop, x0: np.ndarray, P: np.ndarray, t_end: float,
-                 chunk: int = 100):
+                 check_every: int = 50):
     """Run the sampled loop from t = 0 to t_end; record every ``per_record`` samples.
 
     Returns ``(t (N,), X (N, nx), outcome, t_stop)``; outcome "unbounded" stops at
@@ -103,23 +104,18 @@ def run_adaptive(loop: AdaptiveLoop, x0: np.ndarray, P: np.ndarray, t_end: float
     """
     dt = loop.sample_period * loop.per_record
     n_rec = int(round(t_end / dt))
-    roll = loop.macro.mapaccum(chunk)
-    rec = loop.record.map(chunk)
-    ts, xs = [0.0], [np.asarray(x0, float)]
-    x = np.asarray(x0, float)
-    done = 0
-    while done < n_rec:
-        X = np.array(roll(x, P))
-        if X.shape[1] > n_rec - done:
-            X = X[:, : n_rec - done]
-        bound = np.array(rec(np.pad(X, ((0, 0), (0, chunk - X.shape[1])), mode="edge"),
-                             np.repeat(P[:, None], chunk, axis=1))[4]).ravel()[: X.shape[1]]
-        bad = np.flatnonzero(~np.all(np.isfinite(X), axis=0) | ~(bound < 1))
-        if bad.size:
-            i = bad[0]
-            ts.extend(dt * (done + np.arange(1, i + 1))); xs.extend(X[:, :i].T)
-            return np.array(ts), np.array(xs), "unbounded", dt * (done + i + 1)
-        ts.extend(dt * (done + np.arange(1, X.shape[1] + 1))); xs.extend(X.T)
-        x = X[:, -1]
-        done += X.shape[1]
-    return np.array(ts), np.array(xs), "end", dt * n_rec
+    xs = [np.asarray(x0, float)]
+    x = xs[0]
+    for i in range(1, n_rec + 1):
+        x = np.array(loop.macro(x, P)).ravel()     # per_record samples in compiled C
+        xs.append(x)
+        if i % check_every == 0 or i == n_rec:
+            block = np.array(xs[-check_every:]).T
+            bound = np.array(loop.record.map(block.shape[1])(
+                block, np.repeat(P[:, None], block.shape[1], axis=1))[4]).ravel()
+            bad = np.flatnonzero(~np.all(np.isfinite(block), axis=0) | ~(bound < 1))
+            if bad.size:
+                first = len(xs) - block.shape[1] + bad[0]
+                t = dt * np.arange(first)
+                return t, np.array(xs[:first]), "unbounded", dt * first
+    return dt * np.arange(n_rec + 1), np.array(xs), "end", dt * n_rec

@@ -30,7 +30,7 @@ __all__ = ["SimulationResult", "simulate", "THETA_STAR", "TRACKING_POLES",
 THETA_STAR = np.radians([90.0, 60.0])
 TRACKING_POLES = (-10.0, -10 + 10j, -10 - 10j)
 #: Sample rate of the adaptive controller, Hz (see docs: the law diverges at 100 kHz here).
-DEFAULT_SAMPLE_RATE = 200_000.0
+DEFAULT_SAMPLE_RATE = 1_000_000.0
 INVERSION_MODELS = ("plant", "nominal")
 GRID = 1e-3
 
