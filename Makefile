@@ -20,7 +20,7 @@ setup: $(VENV)/.installed
 
 ## main job: case 3B on the shipped default arm, figure and metrics under $(OUT)/
 run: setup
-	$(VENV)/bin/flexarm frequencies --n 2
+	$(VENV)/bin/flexarm simulate 3B --out $(OUT)
 
 ## regenerate generated/n$(N) from the SymPy derivation
 derive: setup

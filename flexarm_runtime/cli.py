@@ -54,6 +54,113 @@ def _cmd_frequencies(args) -> int:
     return 0
 
 
+def _parse_sets(items) -> dict:
+    from .params import ArmParams
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
+        if name not in ArmParams.names():
+            raise UsageError(f"--set: unknown parameter {name!r}; allowed: {', '.join(ArmParams.names())}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise UsageError(f"--set {name}: value must be a number, got {value!r}") from None
+    return out
+
+
+def _plant_for(case, sets):
+    from .params import ArmParams
+    return ArmParams.nominal().replace(**case.plant).replace(**sets)
+
+
+def _cmd_cases(args) -> int:
+    from .cases import all_cases
+    cases = all_cases()
+    if args.json:
+        print(json.dumps({cid: {"title": c.title, "controller": c.controller,
+                                "stabiliser": c.stabiliser} for cid, c in cases.items()}))
+    else:
+        for cid, c in cases.items():
+            print(f"{cid:4s} {c.controller:10s} {c.title}")
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from .cases import get_case
+    from .simulate import simulate
+    case = get_case(args.case)
+    if args.t_end is not None and not (np.isfinite(args.t_end) and args.t_end > 0):
+        raise UsageError(f"--t-end must be a positive number of seconds, got {args.t_end}")
+    if args.n < 1:
+        raise UsageError(f"--n must be >= 1, got {args.n}")
+    plant = _plant_for(case, _parse_sets(args.set))
+    result = simulate(case, n=args.n, plant=plant, t_end=args.t_end,
+                      inversion_model=args.inversion_model, sample_rate=args.sample_rate)
+    paths = {}
+    if args.out:
+        from .output import write_result
+        paths = write_result(result, args.out)
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    m = summary
+    print(f"case {case.id} ({case.title}), n = {args.n}: {m['outcome']}"
+          + (f" at t = {m['t_unbounded']} s" if m["outcome"] != "ok" else ""))
+    print(f"  thd_m = {m['thd_m']} deg/s, u_m = {m['u_m']} N m, ue_m = {m['ue_m']} cm, "
+          f"the_m = {m['the_m']} deg")
+    print(f"  t_switch = {m['t_switch']} s, t_settle = {m['t_settle']} s, wall {m['wall_s']} s")
+    if "complete" in m:
+        c = m["complete"]
+        print(f"  complete controller on the same case: {c['outcome']}, u_m = {c['u_m']} N m, "
+              f"ue_m = {c['ue_m']} cm, the_m = {c['the_m']} deg")
+    for kind, path in paths.items():
+        print(f"  wrote {path}")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .cases import all_cases
+    from .report import markdown_report, run_cases, write_report
+    failed = {}
+    bar = None
+    if not args.json and sys.stderr.isatty():
+        from tqdm import tqdm
+        bar = tqdm(total=len(all_cases()), unit="case", file=sys.stderr)
+
+    def on_error(cid, exc):
+        failed[cid] = f"{type(exc).__name__}: {exc}"
+
+    results = {}
+    for cid in all_cases():
+        if bar is not None:
+            bar.set_description(f"case {cid}")
+        results.update(run_cases([cid], on_error=on_error))
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    if args.out:
+        from .output import write_result
+        for cid, res in results.items():
+            if not isinstance(res, Exception):
+                write_result(res, args.out)
+        write_report(results, args.out)
+    if args.json:
+        print(json.dumps({"cases": {cid: (res.summary() if not isinstance(res, Exception)
+                                          else {"case": cid, "error": failed[cid]})
+                                    for cid, res in results.items()}}))
+    else:
+        print(markdown_report(results), end="")
+    if failed:
+        print(f"error: {len(failed)} case(s) failed: " + "; ".join(f"{c}: {m}" for c, m in failed.items()),
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="flexarm", description="Two-link elastic robot arm: model, controllers "
                  "and the cases of A. Das (1989).",
@@ -72,6 +179,34 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.set_defaults(func=_cmd_frequencies)
+    c = sub.add_parser("cases", help="list the thesis cases by id",
+                       description="List the simulated cases of the thesis (3A ... 5C) with titles.",
+                       epilog="example: flexarm cases")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=_cmd_cases)
+    s = sub.add_parser("simulate", help="simulate one case",
+                       description="Simulate one thesis case by id and print its figures "
+                       "(thd_m deg/s, u_m N m, ue_m cm, the_m deg, t_switch, t_settle).",
+                       epilog="example: flexarm simulate 3C --set m_p=3.2 --out out/")
+    s.add_argument("case", help="case id, see `flexarm cases`")
+    s.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a plant parameter (MODEL.md name, SI units); repeatable")
+    s.add_argument("--t-end", type=float, default=None, help="simulated time, s")
+    s.add_argument("--inversion-model", choices=["plant", "nominal"], default="plant",
+                   help="arm the inversion evaluates (MODEL.md; default plant)")
+    s.add_argument("--sample-rate", type=float, default=1e6,
+                   help="adaptive controller's zero-order-hold rate, Hz (chapter 5; default 1e6)")
+    s.add_argument("--out", default=None, help="write CSV, JSON and PNG into this folder")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=_cmd_simulate)
+    r = sub.add_parser("reproduce", help="run every case, ours beside the thesis",
+                       description="Run every thesis case and print the comparison table "
+                       "(ours, thesis, ratio); --out also writes each case's files and reproduce.md.",
+                       epilog="example: flexarm reproduce --out out/")
+    r.add_argument("--out", default=None, help="folder for per-case files and reproduce.md")
+    r.add_argument("--json", action="store_true", help="print one JSON object with a `cases` map")
+    r.set_defaults(func=_cmd_reproduce)
     return ap
 
 
