@@ -15,8 +15,9 @@ from pathlib import Path
 
 __all__ = ["BuildError", "cache_dir", "compile_library"]
 
-#: Compiler flags; -O2 is as fast as -O3 here and compiles in about 2 s for n = 2.
-CFLAGS = ("-O2", "-fPIC", "-shared")
+#: Compiler flags.  -O1 runs as fast as -O2/-O3 on this code (bit-identical results)
+#: and compiles in half the time (bench/RESULTS.md).
+CFLAGS = ("-O1", "-fPIC", "-shared")
 
 
 class BuildError(RuntimeError):

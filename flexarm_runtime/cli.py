@@ -26,7 +26,7 @@ def _cmd_derive(args) -> int:
     from derive import MAX_MODES
     if not 1 <= args.n <= MAX_MODES:
         raise UsageError(f"--n must be between 1 and {MAX_MODES} (derivation time grows "
-                         f"about as n^2; n={MAX_MODES} takes minutes), got {args.n}")
+                         f"about as n^1.4, see bench/RESULTS.md), got {args.n}")
     from derive.codegen import derive_model
     import time
     t0 = time.perf_counter()

@@ -42,6 +42,8 @@ class CompiledFunction:
         sz_arg, sz_res, sz_iw, sz_w = (s.value for s in sizes)
         self._in = [np.zeros(r * c) for _, r, c in self.inputs]
         self._out = [np.zeros(r * c) for _, r, c in self.outputs]
+        # column-major views of the output buffers, made once (the copy-out is the hot part)
+        self._views = [o.reshape((r, c), order="F") for o, (_, r, c) in zip(self._out, self.outputs)]
         self._iw = np.zeros(max(sz_iw, 1), dtype=np.int64)
         self._w = np.zeros(max(sz_w, 1))
         self._arg = (ctypes.c_void_p * max(sz_arg, len(self._in)))(
@@ -60,7 +62,7 @@ class CompiledFunction:
             buf[:] = x
         if self._fun(*self._call_args):
             raise RuntimeError(f"generated function {self.name} reported an error")
-        return [o.reshape((r, c), order="F").copy() for o, (_, r, c) in zip(self._out, self.outputs)]
+        return [v.copy() for v in self._views]
 
     def batch(self, *args: np.ndarray) -> list[np.ndarray]:
         """Evaluate at many points in one foreign call.
