@@ -123,7 +123,7 @@ def _cmd_simulate(args) -> int:
 
 def _cmd_reproduce(args) -> int:
     from .cases import all_cases
-    from .report import markdown_report, run_cases, write_report
+    from .report import extras_report, markdown_report, run_cases, run_extras, write_report
     failed = {}
     bar = None
     if not args.json and sys.stderr.isatty():
@@ -140,6 +140,11 @@ def _cmd_reproduce(args) -> int:
         results.update(run_cases([cid], on_error=on_error))
         if bar is not None:
             bar.update(1)
+    extras = {}
+    try:
+        extras = run_extras(progress=(lambda what: bar.set_description(what)) if bar else None)
+    except Exception as exc:  # the extras must not hide the thesis's table
+        failed["extras"] = f"{type(exc).__name__}: {exc}"
     if bar is not None:
         bar.close()
     if args.out:
@@ -147,13 +152,19 @@ def _cmd_reproduce(args) -> int:
         for cid, res in results.items():
             if not isinstance(res, Exception):
                 write_result(res, args.out)
-        write_report(results, args.out)
+        for key, res in extras.items():
+            write_result(res, args.out, stem=key.replace("/", "-"))
+        write_report(results, args.out, extras)
     if args.json:
         print(json.dumps({"cases": {cid: (res.summary() if not isinstance(res, Exception)
                                           else {"case": cid, "error": failed[cid]})
-                                    for cid, res in results.items()}}))
+                                    for cid, res in results.items()},
+                          "extras": {key: res.summary() for key, res in extras.items()}}))
     else:
         print(markdown_report(results), end="")
+        if extras:
+            print("\nPayload cases with the inversion on the nominal payload:")
+            print(extras_report(extras), end="")
     if failed:
         print(f"error: {len(failed)} case(s) failed: " + "; ".join(f"{c}: {m}" for c, m in failed.items()),
               file=sys.stderr)

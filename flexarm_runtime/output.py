@@ -14,7 +14,7 @@ import numpy as np
 
 from .simulate import SimulationResult
 
-__all__ = ["atomic_write", "write_result", "timeseries_table"]
+__all__ = ["atomic_write", "save_figure", "write_result", "timeseries_table"]
 
 
 def atomic_write(path: Path, data: bytes | str) -> Path:
@@ -49,11 +49,17 @@ def write_result(result: SimulationResult, out_dir: Path, stem: str | None = Non
     paths = {"csv": atomic_write(out_dir / f"{stem}.csv", "\n".join(lines) + "\n"),
              "json": atomic_write(out_dir / f"{stem}.json",
                                   json.dumps(result.summary(), indent=1) + "\n")}
-    fig = case_figure(result)
-    tmp = out_dir / f".{stem}.png.tmp.png"
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, out_dir / f"{stem}.png")
-    paths["png"] = out_dir / f"{stem}.png"
-    import matplotlib.pyplot as plt
-    plt.close(fig)
+    paths["png"] = save_figure(case_figure(result), out_dir / f"{stem}.png")
     return paths
+
+
+def save_figure(fig, path: Path) -> Path:
+    """Save a matplotlib figure atomically as PNG and close it."""
+    import matplotlib.pyplot as plt
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path

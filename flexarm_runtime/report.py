@@ -6,7 +6,11 @@ from pathlib import Path
 from .cases import all_cases, thesis_results
 from .simulate import SimulationResult, simulate
 
-__all__ = ["FIGURES", "run_cases", "comparison_rows", "markdown_report"]
+__all__ = ["FIGURES", "EXTRA_RUNS", "run_cases", "run_extras", "comparison_rows",
+           "markdown_report", "write_report"]
+
+#: Runs beyond the thesis's table: MODEL.md's other reading of the payload cases.
+EXTRA_RUNS = (("3C", "nominal"), ("3D", "nominal"))
 
 FIGURES = (("thd_m", "deg/s"), ("u_m", "N m"), ("ue_m", "cm"), ("the_m", "deg"))
 SCALARS = (("t_switch", "s"), ("t_settle", "s"))
@@ -27,6 +31,16 @@ def run_cases(case_ids=None, n: int = 2, progress=None, on_error=None) -> dict:
             on_error(cid, exc)
             results[cid] = exc
     return results
+
+
+def run_extras(progress=None) -> dict:
+    """The payload cases with the inversion on the nominal payload ("<id>/nominal-inversion")."""
+    out = {}
+    for cid, inversion in EXTRA_RUNS:
+        if progress is not None:
+            progress(f"{cid} ({inversion} inversion)")
+        out[f"{cid}/{inversion}-inversion"] = simulate(cid, inversion_model=inversion)
+    return out
 
 
 def _fmt(x):
@@ -82,9 +96,39 @@ def markdown_report(results: dict[str, SimulationResult | Exception]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(results: dict, out_dir: Path) -> Path:
-    from .output import atomic_write
+def extras_report(extras: dict) -> str:
+    """Rows for the extra runs, beside the thesis's figures of the same case."""
+    thesis = thesis_results()["case"]
+    lines = ["| run | figure | joint | ours | thesis | ours/thesis |", "|---|---|---|---|---|---|"]
+    for key, res in extras.items():
+        cid = key.split("/")[0]
+        for row in comparison_rows(key, res.summary(), {**thesis.get(cid, {}), "outcome": "ok"}):
+            lines.append("| " + " | ".join(_fmt(x) for x in row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(results: dict, out_dir: Path, extras: dict | None = None) -> Path:
+    """reproduce.md, plus overlay figures: chapter 4 (simplified vs complete), extras vs plant reading."""
+    from .output import atomic_write, save_figure
+    from .plots import comparison_figure
+    out_dir = Path(out_dir)
     head = ("# flexarm reproduce: ours beside the thesis\n\n"
             "Units as in thesis_results.toml. `complete` rows: the complete inverse controller "
             "on the chapter-4 case, as the thesis compares them.\n\n")
-    return atomic_write(Path(out_dir) / "reproduce.md", head + markdown_report(results))
+    body = head + markdown_report(results)
+    for cid, res in results.items():
+        if not isinstance(res, Exception) and res.complete is not None:
+            save_figure(comparison_figure(res, res.complete, "simplified", "complete"),
+                        out_dir / f"{cid}-simplified-vs-complete.png")
+    if extras:
+        body += ("\n## The payload cases with the inversion on the nominal payload\n\n"
+                 "MODEL.md's other reading (`inversion_model = \"nominal\"`): the inversion "
+                 "carries m_p = 4 kg while the plant carries the case's payload.\n\n"
+                 + extras_report(extras))
+        for key, res in extras.items():
+            cid = key.split("/")[0]
+            plant_run = results.get(cid)
+            if plant_run is not None and not isinstance(plant_run, Exception):
+                save_figure(comparison_figure(res, plant_run, "nominal inversion", "plant inversion"),
+                            out_dir / f"{cid}-nominal-vs-plant-inversion.png")
+    return atomic_write(out_dir / "reproduce.md", body)
