@@ -97,7 +97,8 @@ def _cmd_simulate(args) -> int:
         raise UsageError(f"--n must be >= 1, got {args.n}")
     plant = _plant_for(case, _parse_sets(args.set))
     result = simulate(case, n=args.n, plant=plant, t_end=args.t_end,
-                      inversion_model=args.inversion_model, sample_rate=args.sample_rate)
+                      inversion_model=args.inversion_model, sample_rate=args.sample_rate,
+                      stabiliser_opts=(2.0, 2.0, args.stabiliser_method))
     paths = {}
     if args.out:
         from .output import write_result
@@ -208,6 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="arm the inversion evaluates (MODEL.md; default plant)")
     s.add_argument("--sample-rate", type=float, default=1e6,
                    help="adaptive controller's zero-order-hold rate, Hz (chapter 5; default 1e6)")
+    s.add_argument("--stabiliser-method", choices=["place", "lqr"], default="place",
+                   help="chapter 5 stabiliser: pole shift -|Re|-2 (default) or the LQR fallback")
     s.add_argument("--out", default=None, help="write CSV, JSON and PNG into this folder")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_simulate)

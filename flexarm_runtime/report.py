@@ -9,8 +9,13 @@ from .simulate import SimulationResult, simulate
 __all__ = ["FIGURES", "EXTRA_RUNS", "run_cases", "run_extras", "comparison_rows",
            "markdown_report", "write_report"]
 
-#: Runs beyond the thesis's table: MODEL.md's other reading of the payload cases.
-EXTRA_RUNS = (("3C", "nominal"), ("3D", "nominal"))
+#: Runs beyond the thesis's table (case, simulate() options, label): MODEL.md's other
+#: reading of the payload cases, and chapter 5 with the LQR fallback stabiliser.
+EXTRA_RUNS = (("3C", {"inversion_model": "nominal"}, "nominal-inversion"),
+              ("3D", {"inversion_model": "nominal"}, "nominal-inversion"),
+              ("5A", {"stabiliser_opts": (2.0, 2.0, "lqr")}, "lqr-stabiliser"),
+              ("5B", {"stabiliser_opts": (2.0, 2.0, "lqr")}, "lqr-stabiliser"),
+              ("5C", {"stabiliser_opts": (2.0, 2.0, "lqr")}, "lqr-stabiliser"))
 
 FIGURES = (("thd_m", "deg/s"), ("u_m", "N m"), ("ue_m", "cm"), ("the_m", "deg"))
 SCALARS = (("t_switch", "s"), ("t_settle", "s"))
@@ -34,12 +39,12 @@ def run_cases(case_ids=None, n: int = 2, progress=None, on_error=None) -> dict:
 
 
 def run_extras(progress=None) -> dict:
-    """The payload cases with the inversion on the nominal payload ("<id>/nominal-inversion")."""
+    """The :data:`EXTRA_RUNS`, keyed "<id>/<label>"."""
     out = {}
-    for cid, inversion in EXTRA_RUNS:
+    for cid, options, label in EXTRA_RUNS:
         if progress is not None:
-            progress(f"{cid} ({inversion} inversion)")
-        out[f"{cid}/{inversion}-inversion"] = simulate(cid, inversion_model=inversion)
+            progress(f"{cid} ({label})")
+        out[f"{cid}/{label}"] = simulate(cid, **options)
     return out
 
 
@@ -121,14 +126,15 @@ def write_report(results: dict, out_dir: Path, extras: dict | None = None) -> Pa
             save_figure(comparison_figure(res, res.complete, "simplified", "complete"),
                         out_dir / f"{cid}-simplified-vs-complete.png")
     if extras:
-        body += ("\n## The payload cases with the inversion on the nominal payload\n\n"
-                 "MODEL.md's other reading (`inversion_model = \"nominal\"`): the inversion "
-                 "carries m_p = 4 kg while the plant carries the case's payload.\n\n"
-                 + extras_report(extras))
+        body += ("\n## Further runs\n\n"
+                 "`nominal-inversion`: MODEL.md's other reading of the payload cases, the "
+                 "inversion carrying m_p = 4 kg while the plant carries the case's payload.  "
+                 "`lqr-stabiliser`: chapter 5 with the LQR fallback (Q = I, R = 1e-4 I) in "
+                 "place of the pole-shift stabiliser.\n\n" + extras_report(extras))
         for key, res in extras.items():
-            cid = key.split("/")[0]
-            plant_run = results.get(cid)
-            if plant_run is not None and not isinstance(plant_run, Exception):
-                save_figure(comparison_figure(res, plant_run, "nominal inversion", "plant inversion"),
-                            out_dir / f"{cid}-nominal-vs-plant-inversion.png")
+            cid, label = key.split("/")
+            default_run = results.get(cid)
+            if default_run is not None and not isinstance(default_run, Exception):
+                save_figure(comparison_figure(res, default_run, label, "default"),
+                            out_dir / f"{cid}-{label}-vs-default.png")
     return atomic_write(out_dir / "reproduce.md", body)

@@ -60,6 +60,8 @@ class SimulationResult:
             out["inversion_model"] = self.inversion_model
         if self.sample_rate is not None:
             out["sample_rate_hz"] = self.sample_rate
+        if self.stabiliser is not None and self.stabiliser.method != "place":
+            out["stabiliser_method"] = self.stabiliser.method
         if self.complete is not None:
             out["complete"] = {k: v for k, v in self.complete.summary().items()
                                if k not in ("case", "n")}
