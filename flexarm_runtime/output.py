@@ -39,6 +39,13 @@ def timeseries_table(result: SimulationResult) -> tuple[list[str], np.ndarray]:
     return names, data
 
 
+def _without_timing(summary: dict) -> dict:
+    out = {k: v for k, v in summary.items() if k != "wall_s"}
+    if "complete" in out:
+        out["complete"] = _without_timing(out["complete"])
+    return out
+
+
 def write_result(result: SimulationResult, out_dir: Path, stem: str | None = None) -> dict:
     """Write ``<stem>.csv``, ``<stem>.json`` and ``<stem>.png`` into out_dir; return their paths."""
     from .plots import case_figure
@@ -47,8 +54,9 @@ def write_result(result: SimulationResult, out_dir: Path, stem: str | None = Non
     names, data = timeseries_table(result)
     lines = [",".join(names)] + [",".join(f"{v:.9g}" for v in row) for row in data]
     paths = {"csv": atomic_write(out_dir / f"{stem}.csv", "\n".join(lines) + "\n"),
+             # the file holds what the run computed, not how long it took: byte-identical reruns
              "json": atomic_write(out_dir / f"{stem}.json",
-                                  json.dumps(result.summary(), indent=1) + "\n")}
+                                  json.dumps(_without_timing(result.summary()), indent=1) + "\n")}
     paths["png"] = save_figure(case_figure(result), out_dir / f"{stem}.png")
     return paths
 
