@@ -3,7 +3,8 @@
 A :class:`ContinuousLoop` is an autonomous ODE ``x' = f(x, p)`` (the command
 generator is part of the state) with named algebraic outputs and an optional
 event function; :func:`run_continuous` integrates it on a fixed output grid
-with CVODES (compiled Jacobian from CasADi's AD), locates the first time the
+with CVODES (Adams, functional iteration) over the right-hand side generated as C,
+compiled and cached by content hash (:mod:`.jit`); it, locates the first time the
 event function reaches zero by bisection to :data:`EVENT_TOL` seconds, and
 turns a failing or diverging integration into an outcome with its time.
 """
@@ -13,6 +14,8 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+
+from .jit import compiled
 
 __all__ = ["ContinuousLoop", "Segment", "run_continuous", "EVENT_TOL"]
 
@@ -49,34 +52,48 @@ class ContinuousLoop:
     _cache: dict = field(default_factory=dict, repr=False)
 
     def _fun(self, name):
+        """Compiled (C, hash-cached) functions of the loop: rhs, out, check."""
         if name not in self._cache:
-            if name == "out":
-                f = ca.Function("out", [self.x, self.p], list(self.outputs.values()))
+            if name == "rhs":
+                f = compiled(ca.Function("loop_rhs", [self.x, self.p], [self.ode]))
+            elif name == "out":
+                f = compiled(ca.Function("loop_out", [self.x, self.p], list(self.outputs.values())))
             elif name == "check":
                 g = self.event if self.event is not None else ca.SX(1.0)
-                f = ca.Function("check", [self.x, self.p], [g, self.bound])
+                f = compiled(ca.Function("loop_check", [self.x, self.p], [g, self.bound]))
             else:
                 raise KeyError(name)
             self._cache[name] = f
         return self._cache[name]
 
+    def _dae(self, time_scaled: bool) -> dict:
+        X = ca.MX.sym("x", self.x.shape[0])
+        P = ca.MX.sym("p", self.p.shape[0])
+        if not time_scaled:
+            return {"x": X, "p": P, "ode": self._fun("rhs")(X, P)}
+        T = ca.MX.sym("T")
+        return {"x": X, "p": ca.vertcat(P, T), "ode": T * self._fun("rhs")(X, P)}
+
+    def _options(self) -> dict:
+        # Adams with functional iteration: the elastic modes are undamped oscillators that
+        # the step must resolve anyway, so there is no stiffness to buy off with Newton
+        # steps; BDF's stability on the imaginary axis costs steps.  10 s of 3B: 55 ms
+        # against 92 ms (Adams, Newton) and 270 ms per 2 s (BDF on the SX VM); same result.
+        return {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 500000,
+                "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"}
+
     def grid_integrator(self, dt: float, steps: int) -> ca.Function:
         key = ("grid", dt, steps)
         if key not in self._cache:
-            dae = {"x": self.x, "p": self.p, "ode": self.ode}
-            opts = {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 200000,
-                    "print_stats": False}
-            self._cache[key] = ca.integrator("grid", "cvodes", dae, 0.0,
-                                             list(dt * np.arange(1, steps + 1)), opts)
+            self._cache[key] = ca.integrator("grid", "cvodes", self._dae(False), 0.0,
+                                             list(dt * np.arange(1, steps + 1)), self._options())
         return self._cache[key]
 
     def span_integrator(self) -> ca.Function:
         """x(T) from x(0) for a duration T given as the last parameter (time-scaled ODE)."""
         if "span" not in self._cache:
-            T = ca.SX.sym("T")
-            dae = {"x": self.x, "p": ca.vertcat(self.p, T), "ode": T * self.ode}
-            opts = {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 200000}
-            self._cache["span"] = ca.integrator("span", "cvodes", dae, 0.0, 1.0, opts)
+            self._cache["span"] = ca.integrator("span", "cvodes", self._dae(True), 0.0, 1.0,
+                                                self._options())
         return self._cache["span"]
 
     def evaluate_outputs(self, X: np.ndarray, P: np.ndarray) -> dict:

@@ -19,12 +19,20 @@ __all__ = ["compiled"]
 _LOADED: dict = {}
 
 
-def compiled(f: ca.Function) -> ca.Function:
-    """``f`` as an external function from a compiled C library (same inputs and outputs)."""
+def compiled(f: ca.Function, with_jacobian: bool = False) -> ca.Function:
+    """``f`` as an external function from a compiled C library (same inputs and outputs).
+
+    With ``with_jacobian`` the library also holds ``jac_<name>`` (CasADi's
+    convention), so derivatives run compiled too; without, CasADi may form
+    derivatives by finite differences (for CVODES with functional iteration,
+    which asks for a Jacobian function at set-up but never calls it).
+    """
     name = f.name()
     gen = ca.CodeGenerator(f"{name}.c", {"with_header": False, "casadi_real": "double",
                                          "casadi_int": "long long int"})
     gen.add(f)
+    if with_jacobian:
+        gen.add(f.jacobian())
     source = gen.dump()
     digest = hashlib.sha256(source.encode()).hexdigest()
     if digest in _LOADED:
@@ -37,6 +45,6 @@ def compiled(f: ca.Function) -> ca.Function:
             fh.write(source)
         Path(fh.name).replace(path)
     lib = compile_library(path, digest, f"loop_{name}")
-    ext = ca.external(name, str(lib))
+    ext = ca.external(name, str(lib), {} if with_jacobian else {"enable_fd": True})
     _LOADED[digest] = ext
     return ext

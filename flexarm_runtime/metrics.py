@@ -61,7 +61,7 @@ def _settle_time(traj: Trajectory, theta_star, tip_star):
     return float(traj.t[0] if bad.size == 0 else traj.t[min(bad[-1] + 1, len(ok) - 1)])
 
 
-def _r(x, digits=6):
+def _r(x, digits=9):
     """Round to fixed significant digits so metrics are stable across tiny float noise."""
     if x is None:
         return None
