@@ -27,29 +27,13 @@ import casadi as ca
 import sympy as sp
 
 from . import PARAM_NAMES
+from .c_templates import batch_loop
 from .fingerprint import GENERATED_DIR, derivation_hash, file_hash, model_dir
 from .functions import FUNCTION_NAMES, build_functions
 from .lagrange import ArmEquations
 
 __all__ = ["render", "write_model", "derive_model", "library_name"]
 
-_BATCH_TEMPLATE = """
-/* {name}_batch: evaluate {name} at npts points.  arg[i] advances by in_stride[i]
-   doubles per point (0 broadcasts), res[j] by out_stride[j].  Returns non-zero on error. */
-CASADI_SYMBOL_EXPORT int {name}_batch(casadi_int npts, const casadi_real** arg,
-    const casadi_int* in_stride, casadi_real** res, const casadi_int* out_stride,
-    casadi_int* iw, casadi_real* w) {{
-  const casadi_real* a[{n_in}];
-  casadi_real* r[{n_out}];
-  casadi_int t, i;
-  for (t = 0; t < npts; ++t) {{
-    for (i = 0; i < {n_in}; ++i) a[i] = arg[i] + t * in_stride[i];
-    for (i = 0; i < {n_out}; ++i) r[i] = res[i] + t * out_stride[i];
-    if ({name}(a, r, iw, w, 0)) return 1;
-  }}
-  return 0;
-}}
-"""
 
 
 def library_name(n: int) -> str:
@@ -89,7 +73,7 @@ def render(n: int) -> tuple[str, str, dict[str, ca.Function]]:
         gen.add(f)
     body = gen.dump()
     for f in dense.values():
-        body += _BATCH_TEMPLATE.format(name=f.name(), n_in=f.n_in(), n_out=f.n_out())
+        body += batch_loop(f.name(), f.n_in(), f.n_out())
     source = _header(n, dense, derivation_hash(n)) + body
     serial = json.dumps({name: f.serialize() for name, f in dense.items()}, sort_keys=True)
     return source, serial, dense

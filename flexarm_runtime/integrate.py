@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .jit import compiled
+from .jit import compiled, native
 
 __all__ = ["ContinuousLoop", "Segment", "run_continuous", "EVENT_TOL"]
 
@@ -57,10 +57,11 @@ class ContinuousLoop:
             if name == "rhs":
                 f = compiled(ca.Function("loop_rhs", [self.x, self.p], [self.ode]))
             elif name == "out":
-                f = compiled(ca.Function("loop_out", [self.x, self.p], list(self.outputs.values())))
+                f = native(ca.Function("loop_out", [self.x, self.p],
+                                       [ca.densify(y) for y in self.outputs.values()]))
             elif name == "check":
                 g = self.event if self.event is not None else ca.SX(1.0)
-                f = compiled(ca.Function("loop_check", [self.x, self.p], [g, self.bound]))
+                f = native(ca.Function("loop_check", [self.x, self.p], [g, self.bound]))
             else:
                 raise KeyError(name)
             self._cache[name] = f
@@ -98,15 +99,13 @@ class ContinuousLoop:
 
     def evaluate_outputs(self, X: np.ndarray, P: np.ndarray) -> dict:
         """Outputs at the columns of X (nx, N) -> dict name -> (N, size)."""
-        f = self._fun("out").map(X.shape[1])
-        vals = f(X, np.repeat(P[:, None], X.shape[1], axis=1))
-        vals = vals if isinstance(vals, (list, tuple)) else [vals]
-        return {name: np.array(v).T for name, v in zip(self.outputs, vals)}
+        vals = self._fun("out").batch(np.ascontiguousarray(X.T), P)
+        return {name: v[:, :, 0] for name, v in zip(self.outputs, vals)}
 
     def check(self, X: np.ndarray, P: np.ndarray):
-        f = self._fun("check").map(X.shape[1])
-        g, b = f(X, np.repeat(P[:, None], X.shape[1], axis=1))
-        return np.array(g).ravel(), np.array(b).ravel()
+        """(event g, bound) at the columns of X (nx, N), each (N,)."""
+        g, b = self._fun("check").batch(np.ascontiguousarray(X.T), P)
+        return g[:, 0, 0], b[:, 0, 0]
 
 
 @dataclass
