@@ -119,6 +119,33 @@ def _run_inverse(model, case, plant, design, p_inv, t_end):
     return traj, d
 
 
+@lru_cache(maxsize=16)
+def _adaptive_phase(model: Model, plant: ArmParams, sample_rate: float, t_switch: float):
+    """The sampled adaptive phase up to the switch: (Trajectory, stop, t_stop, state at the end).
+
+    It does not depend on the stabiliser, so runs differing only in the stabiliser share it.
+    """
+    k = model.k
+    ref = ReferenceModel()
+    ad = AdaptiveDesign()
+    loop = adaptive_loop(model, ref, ad, 1.0 / sample_rate)
+    S = loop.state
+    x0 = S.pack(z=np.zeros(k), zd=np.zeros(k), c=np.zeros(ref.size), beta=ad.beta0,
+                eps=ad.eps0, u_max=np.zeros(2), thd_max=np.zeros(2), tip_max=np.zeros(2),
+                err_max=np.zeros(2))
+    Pa = loop.params.pack(p_plant=plant.as_vector(), theta_star=THETA_STAR)
+    t, X, stop, t_stop = run_adaptive(loop, x0, Pa, t_switch)
+    rec = loop.record.map(len(t))(X.T, np.repeat(Pa[:, None], len(t), axis=1))
+    last = X[-1]
+    peaks = {"u_m": S.unpack(last, "u_max"), "thd_m": S.unpack(last, "thd_max"),
+             "ue_m": S.unpack(last, "tip_max"), "the_m": S.unpack(last, "err_max")}
+    traj = Trajectory(t=t, z=X[:, :k], zd=X[:, k:2 * k], theta_c=np.array(rec[1]).T,
+                      theta_c_d=np.array(rec[2]).T, u=np.array(rec[0]).T,
+                      tip=np.array(rec[3]).T, stabiliser=np.zeros(len(t), bool), peaks=peaks)
+    x_end = np.concatenate([S.unpack(last, "z"), S.unpack(last, "zd"), S.unpack(last, "c")])
+    return traj, stop, t_stop, x_end
+
+
 def _run_chapter5(model, case, plant, design, t_end, sample_rate, stabiliser_opts):
     d = _plant_design(model, design, *stabiliser_opts)
     ref = ReferenceModel()
@@ -128,25 +155,10 @@ def _run_chapter5(model, case, plant, design, t_end, sample_rate, stabiliser_opt
     t_switch = case.switch_time or 0.0
     x_ph = np.zeros(2 * k + ref.size)
     if case.controller == "adaptive" and t_switch > 0:
-        ad = AdaptiveDesign()
-        loop = adaptive_loop(model, ref, ad, 1.0 / sample_rate)
-        S = loop.state
-        x0 = S.pack(z=np.zeros(k), zd=np.zeros(k), c=np.zeros(ref.size), beta=ad.beta0,
-                    eps=ad.eps0, u_max=np.zeros(2), thd_max=np.zeros(2), tip_max=np.zeros(2),
-                    err_max=np.zeros(2))
-        Pa = loop.params.pack(p_plant=plant.as_vector(), theta_star=THETA_STAR)
-        t, X, stop, t_stop = run_adaptive(loop, x0, Pa, t_switch)
-        rec = loop.record.map(len(t))(X.T, np.repeat(Pa[:, None], len(t), axis=1))
-        last = X[-1]
-        peaks = {"u_m": S.unpack(last, "u_max"), "thd_m": S.unpack(last, "thd_max"),
-                 "ue_m": S.unpack(last, "tip_max"), "the_m": S.unpack(last, "err_max")}
-        parts.append(Trajectory(t=t, z=X[:, :k], zd=X[:, k:2 * k], theta_c=np.array(rec[1]).T,
-                                theta_c_d=np.array(rec[2]).T, u=np.array(rec[0]).T,
-                                tip=np.array(rec[3]).T, stabiliser=np.zeros(len(t), bool),
-                                peaks=peaks))
+        traj, stop, t_stop, x_ph = _adaptive_phase(model, plant, float(sample_rate), t_switch)
+        parts.append(traj)
         if stop == "unbounded":
             return Trajectory.concatenate(parts, outcome="unbounded", t_unbounded=t_stop), d
-        x_ph = np.concatenate([S.unpack(last, "z"), S.unpack(last, "zd"), S.unpack(last, "c")])
     P = spec.params.pack(p_plant=plant.as_vector(), theta_star=THETA_STAR, F=d.F,
                          q_star=d.z_star[2:], u_star=d.u_star)
     x0 = np.concatenate([x_ph, np.zeros(2)])
