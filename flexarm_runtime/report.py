@@ -3,10 +3,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .cases import all_cases, thesis_results
+from .cases import all_cases, get_case, thesis_results
 from .simulate import SimulationResult, simulate
 
-__all__ = ["FIGURES", "EXTRA_RUNS", "run_cases", "run_extras", "comparison_rows",
+__all__ = ["FIGURES", "EXTRA_RUNS", "run_jobs", "run_cases", "run_extras", "extra_jobs",
+           "comparison_rows",
            "markdown_report", "write_report"]
 
 #: Runs beyond the thesis's table (case, simulate() options, label): MODEL.md's other
@@ -21,31 +22,63 @@ FIGURES = (("thd_m", "deg/s"), ("u_m", "N m"), ("ue_m", "cm"), ("the_m", "deg"))
 SCALARS = (("t_switch", "s"), ("t_settle", "s"))
 
 
-def run_cases(case_ids=None, n: int = 2, progress=None, on_error=None) -> dict:
+def _run_one(job):
+    cid, options = job
+    return simulate(cid, **options)
+
+
+def run_jobs(jobs: dict, workers: int = 1, progress=None, on_error=None) -> dict:
+    """Run ``{key: (case id, simulate options)}``; key -> SimulationResult or Exception.
+
+    ``workers > 1`` runs them in a process pool (adaptive cases first, they take
+    longest); results come back in the order of ``jobs`` whatever the finishing order.
+    """
+    results = {}
+
+    def done(key, fut_or_value, error=None):
+        if error is not None:
+            if on_error is None:
+                raise error
+            on_error(key, error)
+            results[key] = error
+        else:
+            results[key] = fut_or_value
+        if progress is not None:
+            progress(key)
+
+    if workers <= 1:
+        for key, job in jobs.items():
+            try:
+                done(key, _run_one(job))
+            except Exception as exc:  # one failing case must not hide the others
+                done(key, None, exc)
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        order = sorted(jobs, key=lambda k: get_case(jobs[k][0]).controller != "adaptive")
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(_run_one, jobs[k]): k for k in order}
+            for fut in as_completed(futures):
+                try:
+                    done(futures[fut], fut.result())
+                except Exception as exc:
+                    done(futures[fut], None, exc)
+    return {key: results[key] for key in jobs}
+
+
+def run_cases(case_ids=None, n: int = 2, progress=None, on_error=None, workers: int = 1) -> dict:
     """Simulate each case (default all); returns id -> SimulationResult or Exception."""
     ids = list(case_ids or all_cases())
-    results = {}
-    for cid in ids:
-        if progress is not None:
-            progress(cid)
-        try:
-            results[cid] = simulate(cid, n=n)
-        except Exception as exc:  # one failing case must not hide the others
-            if on_error is None:
-                raise
-            on_error(cid, exc)
-            results[cid] = exc
-    return results
+    return run_jobs({cid: (cid, {"n": n}) for cid in ids}, workers, progress, on_error)
 
 
-def run_extras(progress=None) -> dict:
-    """The :data:`EXTRA_RUNS`, keyed "<id>/<label>"."""
-    out = {}
-    for cid, options, label in EXTRA_RUNS:
-        if progress is not None:
-            progress(f"{cid} ({label})")
-        out[f"{cid}/{label}"] = simulate(cid, **options)
-    return out
+def extra_jobs() -> dict:
+    """The :data:`EXTRA_RUNS` as jobs for :func:`run_jobs`, keyed "<id>/<label>"."""
+    return {f"{cid}/{label}": (cid, dict(options)) for cid, options, label in EXTRA_RUNS}
+
+
+def run_extras(progress=None, workers: int = 1) -> dict:
+    """Run the :data:`EXTRA_RUNS`."""
+    return run_jobs(extra_jobs(), workers, progress)
 
 
 def _fmt(x):
