@@ -162,9 +162,19 @@ def run_continuous(loop: ContinuousLoop, x0: np.ndarray, P: np.ndarray, t0: floa
     Returns the grid samples including the start; on an event, ``x_stop`` is the
     state at the located instant ``t_stop`` (not on the grid).
     """
-    n_total = int(round((t_end - t0) / dt))
     ts, xs = [t0], [np.asarray(x0, float)]
-    x, t, done = np.asarray(x0, float), t0, 0
+    x, t = np.asarray(x0, float), t0
+    # Start off the grid (after a switching instant): step to the next grid point first,
+    # so every run samples the same instants and ends exactly at t_end.
+    t_grid = np.ceil(t0 / dt - 1e-9) * dt
+    if t_grid - t0 > 1e-12 and t_grid <= t_end + 1e-12:
+        x_next = _advance(loop, x, P, t_grid - t0)
+        if x_next is None:
+            return Segment(np.array(ts), np.array(xs), "unbounded", t_grid, None)
+        x, t = x_next, t_grid
+        ts.append(t); xs.append(x)
+    n_total = int(round((t_end - t) / dt))
+    done = 0
     if use_event and loop.event is not None:
         g0, _ = loop.check(x[:, None], P)
         if g0[0] <= 0:

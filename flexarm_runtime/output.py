@@ -28,7 +28,11 @@ def atomic_write(path: Path, data: bytes | str) -> Path:
 
 
 def timeseries_table(result: SimulationResult) -> tuple[list[str], np.ndarray]:
-    """Column names (with units) and the (N, columns) array of the CSV."""
+    """Column names (with units) and the (N, columns) array of the CSV.
+
+    A switching instant appears twice, with the stabiliser flag 0 then 1: the
+    torque jumps there, and both values belong to the record.
+    """
     tr = result.trajectory
     n = result.n
     names = (["t_s", "theta1_rad", "theta2_rad", "theta_c1_rad", "theta_c2_rad"]

@@ -95,7 +95,8 @@ def design_inverse_stabiliser(model: Model, p: ArmParams, theta_star, gains, *,
     A, B = model.linearize_inverse(z_star, p, *gains)
     s_theta = np.repeat(np.roots(characteristic(tracking_poles)), 2)
     eig = np.linalg.eigvals(A)
-    # S_e: all eigenvalues but the six tracking ones (those lie on the imaginary axis).
+    # S_e: the 4n eigenvalues nearest the imaginary axis (the undamped elastic modes);
+    # the six others are the tracking poles S_theta.
     order = np.argsort(np.abs(eig.real))
     s_e = eig[order[: len(eig) - 6]]
     if elastic_poles is None:
