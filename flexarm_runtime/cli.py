@@ -70,9 +70,106 @@ def _parse_sets(items) -> dict:
     return out
 
 
-def _plant_for(case, sets):
+def _plant_for(case, sets, base=None):
     from .params import ArmParams
-    return ArmParams.nominal().replace(**case.plant).replace(**sets)
+    return (base or ArmParams.nominal()).replace(**case.plant).replace(**sets)
+
+
+def _load_param_file(path, option):
+    """An ArmParams from a parameter file, or None; every problem is a one-line UsageError."""
+    if path is None:
+        return None
+    from .param_files import ParamFileError, load_params
+    try:
+        return load_params(path)
+    except ParamFileError as exc:
+        raise UsageError(f"{option}: {exc}") from None
+
+
+def _check_t_end(t_end):
+    if t_end is not None and not (np.isfinite(t_end) and t_end > 0):
+        raise UsageError(f"--t-end must be a positive number of seconds, got {t_end}")
+
+
+def _check_n(n):
+    if n < 1:
+        raise UsageError(f"--n must be >= 1, got {n}")
+
+
+def _cmd_params(args) -> int:
+    from .param_files import format_params
+    from .params import ArmParams
+    base = _load_param_file(args.params, "--params") or ArmParams.nominal()
+    p = base.replace(**_parse_sets(args.set))
+    text = format_params(p)
+    if args.out:
+        from .output import atomic_write
+        print(f"wrote {atomic_write(args.out, text)}")
+    else:
+        print(text, end="")
+    return 0
+
+
+def _cmd_linearize(args) -> int:
+    from . import load_model
+    from .linearize import linear_report
+    from .params import ArmParams
+    _check_n(args.n)
+    p = _load_param_file(args.params, "--params") or ArmParams.nominal()
+    model = load_model(args.n)
+    rep = linear_report(model, args.kind, p, closed_loop=args.closed_loop)
+    if args.json:
+        print(json.dumps(rep))
+        return 0
+    what = {"inverse": "inverse-controlled arm (3.23), tracking poles -10, -10+-10j",
+            "plant": "plant with servo-compensator (5.22)"}[args.kind]
+    print(f"linearised {what}, n = {args.n}, at theta* = (90, 60) deg")
+    print(f"  A: {rep['A_shape'][0]} x {rep['A_shape'][1]}, B: {rep['B_shape'][0]} x "
+          f"{rep['B_shape'][1]}; states: {', '.join(rep['states'])}")
+    blocks = [("open loop", rep["open_loop"])]
+    if args.closed_loop:
+        cl = rep["closed_loop"]
+        print(f"  stabiliser ({cl['method']}): F {rep['F_shape'][0]} x {rep['F_shape'][1]}, "
+              f"max |F| = {np.max(np.abs(rep['F'])):.4g}")
+        blocks.append(("closed loop A - B F", cl))
+    for label, blk in blocks:
+        print(f"  {label}:")
+        print(f"    {'eigenvalue':>30s}  {'wn (rad/s)':>12s}  {'zeta':>9s}")
+        for (re, im), wn, zeta in zip(blk["eigenvalues"], blk["wn"], blk["zeta"]):
+            lam = f"{re:+12.5f} {'+' if im >= 0 else '-'} {abs(im):11.5f}j"
+            zs = "-" if zeta is None else f"{zeta:.5f}"
+            print(f"    {lam:>30s}  {wn:12.6g}  {zs:>9s}")
+    return 0
+
+
+def _cmd_animate(args) -> int:
+    from pathlib import Path
+    from .cases import get_case
+    from .simulate import simulate
+    case = get_case(args.case)
+    _check_t_end(args.t_end)
+    _check_n(args.n)
+    if not (np.isfinite(args.exaggerate) and args.exaggerate >= 0):
+        raise UsageError(f"--exaggerate must be a finite number >= 0, got {args.exaggerate}")
+    if not (np.isfinite(args.fps) and 0 < args.fps <= 100):
+        raise UsageError(f"--fps must be in (0, 100] frames per second, got {args.fps}")
+    out = Path(args.out)
+    if out.suffix.lower() != ".gif":
+        raise UsageError(f"--out must name a .gif file, got {args.out!r}")
+    if out.is_dir():
+        raise UsageError(f"--out {args.out!r} is a folder; give a file name ending in .gif")
+    base = _load_param_file(args.params, "--params")
+    design = _load_param_file(args.design_params, "--design-params")
+    plant = _plant_for(case, _parse_sets(args.set), base)
+    result = simulate(case, n=args.n, plant=plant, design_params=design, t_end=args.t_end,
+                      compare=False)
+    from .animate import write_animation
+    path = write_animation(result, out, exaggerate=args.exaggerate, fps=args.fps)
+    tr = result.trajectory
+    print(f"case {case.id}: {result.metrics['outcome']}, {tr.t[-1] - tr.t[0]:.2f} s at {args.fps:g} "
+          f"fps, deflections x{args.exaggerate:g}")
+    print(f"wrote {path}")
+    return 0
 
 
 def _cmd_cases(args) -> int:
@@ -91,18 +188,26 @@ def _cmd_simulate(args) -> int:
     from .cases import get_case
     from .simulate import simulate
     case = get_case(args.case)
-    if args.t_end is not None and not (np.isfinite(args.t_end) and args.t_end > 0):
-        raise UsageError(f"--t-end must be a positive number of seconds, got {args.t_end}")
-    if args.n < 1:
-        raise UsageError(f"--n must be >= 1, got {args.n}")
-    plant = _plant_for(case, _parse_sets(args.set))
-    result = simulate(case, n=args.n, plant=plant, t_end=args.t_end,
+    _check_t_end(args.t_end)
+    _check_n(args.n)
+    base = _load_param_file(args.params, "--params")
+    design = _load_param_file(args.design_params, "--design-params")
+    plant = _plant_for(case, _parse_sets(args.set), base)
+    result = simulate(case, n=args.n, plant=plant, design_params=design, t_end=args.t_end,
                       inversion_model=args.inversion_model, sample_rate=args.sample_rate,
                       stabiliser_opts=(2.0, 2.0, args.stabiliser_method))
     paths = {}
     if args.out:
         from .output import write_result
         paths = write_result(result, args.out)
+        if result.stabiliser is not None:
+            from pathlib import Path
+            from .output import save_figure
+            from .plots import pole_map
+            d = result.stabiliser
+            fig = pole_map(d.open_loop_poles, d.closed_loop_poles,
+                           f"case {case.id}: stabiliser poles ({d.method}), open x, closed o")
+            paths["poles"] = save_figure(fig, Path(args.out) / f"{case.id}-poles.png")
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
@@ -176,7 +281,9 @@ def _cmd_reproduce(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="flexarm", description="Two-link elastic robot arm: model, controllers "
                  "and the cases of A. Das (1989).",
-                 epilog="example: flexarm simulate 3B --out out/")
+                 epilog="examples:\n  flexarm simulate 3B --out out/\n  flexarm linearize --closed-loop\n"
+                 "  flexarm animate 3B --out arm.gif\n  flexarm <command> --help   (each command's options)",
+                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     d = sub.add_parser("derive", help="derive the model for N modes and write generated/nN",
                        description="Derive the equations of motion with SymPy for N modes per "
@@ -199,7 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("simulate", help="simulate one case",
                        description="Simulate one thesis case by id and print its figures "
                        "(thd_m deg/s, u_m N m, ue_m cm, the_m deg, t_switch, t_settle).",
-                       epilog="example: flexarm simulate 3C --set m_p=3.2 --out out/")
+                       epilog="examples:\n  flexarm simulate 3C --set m_p=3.2 --out out/\n"
+                       "  flexarm params > arm.toml; flexarm simulate 3B --params arm.toml "
+                       "--design-params arm.toml",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("case", help="case id, see `flexarm cases`")
     s.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",
@@ -211,7 +321,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="adaptive controller's zero-order-hold rate, Hz (chapter 5; default 1e6)")
     s.add_argument("--stabiliser-method", choices=["place", "lqr"], default="place",
                    help="chapter 5 stabiliser: pole shift -|Re|-2 (default) or the LQR fallback")
-    s.add_argument("--out", default=None, help="write CSV, JSON and PNG into this folder")
+    s.add_argument("--params", metavar="FILE.toml", default=None,
+                   help="plant parameters from a file (see `flexarm params`); the case's payload "
+                   "and --set apply on top")
+    s.add_argument("--design-params", metavar="FILE.toml", default=None,
+                   help="parameters of the arm the controller is designed for (default nominal)")
+    s.add_argument("--out", default=None,
+                   help="write CSV, JSON, PNG and <CASE>-poles.png (stabiliser poles) into this folder")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=_cmd_simulate)
     r = sub.add_parser("reproduce", help="run every case, ours beside the thesis",
@@ -221,6 +337,53 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="folder for per-case files and reproduce.md")
     r.add_argument("--json", action="store_true", help="print one JSON object with a `cases` map")
     r.set_defaults(func=_cmd_reproduce)
+    pa = sub.add_parser("params", help="print the arm parameters as a TOML parameter file",
+                        description="Print the nominal arm parameters (or those of --params with "
+                        "--set on top) as TOML: one `name = value  # unit` line per parameter, "
+                        "MODEL.md names, plain numbers in SI units. The output reads back "
+                        "exactly with --params.",
+                        epilog="example: flexarm params --set m_p=4.5 > heavy.toml")
+    pa.add_argument("--params", metavar="FILE.toml", default=None, help="start from this file")
+    pa.add_argument("--set", action="append", metavar="NAME=VALUE",
+                    help="override a parameter (MODEL.md name, SI units); repeatable")
+    pa.add_argument("--out", metavar="FILE.toml", default=None, help="write to this file instead")
+    pa.set_defaults(func=_cmd_params)
+    li = sub.add_parser("linearize", help="linear design model, eigenvalues and damping",
+                        description="Linearise the arm at theta* = (90, 60) deg: the "
+                        "inverse-controlled arm (3.23) or the plant with servo-compensator (5.22). "
+                        "Prints the matrix sizes, eigenvalues, natural frequencies and damping "
+                        "(control.damp) of the open loop and, with --closed-loop, of A - B F with "
+                        "the thesis's stabiliser.",
+                        epilog="example: flexarm linearize --kind plant --closed-loop --json")
+    li.add_argument("--kind", choices=["inverse", "plant"], default="inverse",
+                    help="inverse (3.23, default) or plant (5.22)")
+    li.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    li.add_argument("--params", metavar="FILE.toml", default=None,
+                    help="arm parameters from a file (default nominal)")
+    li.add_argument("--closed-loop", action="store_true",
+                    help="also design the stabiliser and report A - B F")
+    li.add_argument("--json", action="store_true",
+                    help="print one JSON object (matrices, eigenvalues as [re, im], wn, zeta)")
+    li.set_defaults(func=_cmd_linearize)
+    an = sub.add_parser("animate", help="animated GIF of the deformed arm in a case",
+                        description="Simulate a case and write an animated GIF of the arm: links "
+                        "drawn as deflected curves rebuilt from the modal coordinates, deflections "
+                        "exaggerated by --exaggerate, motor and payload as markers, Y horizontal "
+                        "and gravity (+X) pointing down.",
+                        epilog="example: flexarm animate 3B --out arm.gif --exaggerate 20 --fps 15")
+    an.add_argument("case", help="case id, see `flexarm cases`")
+    an.add_argument("--out", required=True, metavar="FILE.gif", help="GIF file to write")
+    an.add_argument("--exaggerate", type=float, default=10.0,
+                    help="deflection exaggeration factor (default 10; 1 = true scale)")
+    an.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    an.add_argument("--t-end", type=float, default=None, help="simulated time, s (default the case's)")
+    an.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    an.add_argument("--set", action="append", metavar="NAME=VALUE",
+                    help="override a plant parameter (MODEL.md name, SI units); repeatable")
+    an.add_argument("--params", metavar="FILE.toml", default=None, help="plant parameters from a file")
+    an.add_argument("--design-params", metavar="FILE.toml", default=None,
+                    help="parameters the controller is designed for (default nominal)")
+    an.set_defaults(func=_cmd_animate)
     return ap
 
 
@@ -234,6 +397,10 @@ def main(argv=None) -> int:
         return 2
     except (ValueError, StaleModelError) as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. an output folder that cannot be written
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"error: cannot write{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
 
 

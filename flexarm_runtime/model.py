@@ -199,6 +199,12 @@ class Model:
         A, B = self._lib["linearize_plant"](_vector("z_star", z_star, self.k), _params(p))
         return A, B
 
+    def linearize(self, kind: str, p, theta_star=(np.pi / 2, np.pi / 3), gains=None):
+        """``control.StateSpace`` of (3.23) (``kind="inverse"``) or (5.22) (``"plant"``) at the
+        equilibrium of ``theta_star`` (rad); see :mod:`flexarm_runtime.linearize`."""
+        from .linearize import linearize
+        return linearize(self, kind, p, theta_star, gains)
+
 
 _CACHE: dict = {}
 

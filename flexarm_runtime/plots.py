@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["case_figure", "comparison_figure"]
+__all__ = ["case_figure", "comparison_figure", "pole_map"]
 
 
 def _mark(ax, result):
@@ -66,3 +66,25 @@ def comparison_figure(result, other, label: str, other_label: str):
     title = (f"case {result.case.id}: {label} ({result.metrics['outcome']}) vs "
              f"{other_label} ({other.metrics['outcome']})")
     return _finish(fig, axes, result, title)
+
+
+def pole_map(open_poles, closed_poles, title: str = "poles"):
+    """Complex-plane map of the open-loop (x) and the closed-loop (o) poles."""
+    open_poles = np.asarray(open_poles, complex).ravel()
+    closed_poles = np.asarray(closed_poles, complex).ravel()
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.axvline(0.0, color="0.6", lw=0.8)
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.plot(open_poles.real, open_poles.imag, "x", color="C3", ms=8, mew=1.5,
+            label=f"open loop ({len(open_poles)})")
+    ax.plot(closed_poles.real, closed_poles.imag, "o", mfc="none", color="C0", ms=8, mew=1.2,
+            label=f"closed loop ({len(closed_poles)})")
+    if np.any(np.abs(np.concatenate([open_poles, closed_poles]).imag) > 0):
+        ax.set_yscale("symlog", linthresh=10.0)
+    ax.set_xlabel("Re (1/s)")
+    ax.set_ylabel("Im (rad/s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
