@@ -228,31 +228,34 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    import os
     from .cases import all_cases
-    from .report import extras_report, markdown_report, run_cases, run_extras, write_report
+    from .report import extra_jobs, extras_report, markdown_report, run_jobs, write_report
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
     failed = {}
+    case_jobs = {cid: (cid, {}) for cid in all_cases()}
+    jobs = {**case_jobs, **extra_jobs()}
     bar = None
     if not args.json and sys.stderr.isatty():
         from tqdm import tqdm
-        bar = tqdm(total=len(all_cases()), unit="case", file=sys.stderr)
+        bar = tqdm(total=len(jobs), unit="run", file=sys.stderr)
 
-    def on_error(cid, exc):
-        failed[cid] = f"{type(exc).__name__}: {exc}"
-
-    results = {}
-    for cid in all_cases():
+    def progress(key):
         if bar is not None:
-            bar.set_description(f"case {cid}")
-        results.update(run_cases([cid], on_error=on_error))
-        if bar is not None:
+            bar.set_description(f"done {key}")
             bar.update(1)
-    extras = {}
-    try:
-        extras = run_extras(progress=(lambda what: bar.set_description(what)) if bar else None)
-    except Exception as exc:  # the extras must not hide the thesis's table
-        failed["extras"] = f"{type(exc).__name__}: {exc}"
+
+    def on_error(key, exc):
+        failed[key] = f"{type(exc).__name__}: {exc}"
+
+    everything = run_jobs(jobs, workers=workers, progress=progress, on_error=on_error)
     if bar is not None:
         bar.close()
+    results = {key: everything[key] for key in case_jobs}
+    extras = {key: res for key, res in everything.items()
+              if key not in case_jobs and not isinstance(res, Exception)}
     if args.out:
         from .output import write_result
         for cid, res in results.items():
@@ -269,7 +272,7 @@ def _cmd_reproduce(args) -> int:
     else:
         print(markdown_report(results), end="")
         if extras:
-            print("\nPayload cases with the inversion on the nominal payload:")
+            print("\nFurther runs (nominal-payload inversion; chapter 5 with the LQR stabiliser):")
             print(extras_report(extras), end="")
     if failed:
         print(f"error: {len(failed)} case(s) failed: " + "; ".join(f"{c}: {m}" for c, m in failed.items()),
@@ -336,6 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example: flexarm reproduce --out out/")
     r.add_argument("--out", default=None, help="folder for per-case files and reproduce.md")
     r.add_argument("--json", action="store_true", help="print one JSON object with a `cases` map")
+    r.add_argument("--workers", type=int, default=None,
+                   help="parallel processes (default: the number of cores)")
     r.set_defaults(func=_cmd_reproduce)
     pa = sub.add_parser("params", help="print the arm parameters as a TOML parameter file",
                         description="Print the nominal arm parameters (or those of --params with "

@@ -22,46 +22,50 @@ FIGURES = (("thd_m", "deg/s"), ("u_m", "N m"), ("ue_m", "cm"), ("the_m", "deg"))
 SCALARS = (("t_switch", "s"), ("t_settle", "s"))
 
 
-def _run_one(job):
-    cid, options = job
-    return simulate(cid, **options)
+def _run_group(group):
+    """Run a case's jobs in one process, so runs of one case share its adaptive phase."""
+    out = []
+    for key, (cid, options) in group:
+        try:
+            out.append((key, simulate(cid, **options), None))
+        except Exception as exc:  # reported per job by run_jobs
+            out.append((key, None, exc))
+    return out
 
 
 def run_jobs(jobs: dict, workers: int = 1, progress=None, on_error=None) -> dict:
     """Run ``{key: (case id, simulate options)}``; key -> SimulationResult or Exception.
 
-    ``workers > 1`` runs them in a process pool (adaptive cases first, they take
-    longest); results come back in the order of ``jobs`` whatever the finishing order.
+    ``workers > 1`` runs them in a process pool, one task per case id (adaptive
+    cases first, they take longest); results come back in the order of ``jobs``.
+    A failing job is passed to ``on_error`` (or raised if it is None) and the
+    others still run.
     """
+    groups: dict = {}
+    for key, job in jobs.items():
+        groups.setdefault(job[0], []).append((key, job))
+    order = sorted(groups, key=lambda cid: get_case(cid).controller != "adaptive")
     results = {}
 
-    def done(key, fut_or_value, error=None):
-        if error is not None:
-            if on_error is None:
-                raise error
-            on_error(key, error)
-            results[key] = error
-        else:
-            results[key] = fut_or_value
-        if progress is not None:
-            progress(key)
+    def collect(batch):
+        for key, value, error in batch:
+            if error is not None:
+                if on_error is None:
+                    raise error
+                on_error(key, error)
+                value = error
+            results[key] = value
+            if progress is not None:
+                progress(key)
 
     if workers <= 1:
-        for key, job in jobs.items():
-            try:
-                done(key, _run_one(job))
-            except Exception as exc:  # one failing case must not hide the others
-                done(key, None, exc)
+        for cid in groups:
+            collect(_run_group(groups[cid]))
     else:
         from concurrent.futures import ProcessPoolExecutor, as_completed
-        order = sorted(jobs, key=lambda k: get_case(jobs[k][0]).controller != "adaptive")
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_run_one, jobs[k]): k for k in order}
-            for fut in as_completed(futures):
-                try:
-                    done(futures[fut], fut.result())
-                except Exception as exc:
-                    done(futures[fut], None, exc)
+            for fut in as_completed([pool.submit(_run_group, groups[cid]) for cid in order]):
+                collect(fut.result())
     return {key: results[key] for key in jobs}
 
 
