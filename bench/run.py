@@ -10,7 +10,7 @@ Rows are functions registered with :func:`harness.register`, run in order; to
 add one (closed-loop simulation, controllers, ...) write a function
 ``row(ctx) -> list[Figure]`` below and decorate it -- see :mod:`harness`.
 
-``--quick`` (< 60 s): derivation for n = 1..2 only, one sample each, fewer and
+``--quick`` (< 90 s): derivation for n = 1..2 only, one sample each, fewer and
 shorter repeats elsewhere; every row's code still runs.
 """
 from __future__ import annotations
@@ -325,6 +325,11 @@ def batch(ctx: Context) -> list[Figure]:
     ]
 
 
+# --- rows 4-8: closed loop, CLI, reproduce, control steps, simulation vs n (rows_more.py) --
+
+import rows_more  # noqa: E402,F401  (registers its rows after the ones above)
+
+
 # --- driver -----------------------------------------------------------------------------
 
 def _write_results(path: Path, ctx: Context, figures, table: str, argv, wall: float,
@@ -360,7 +365,7 @@ def _write_results(path: Path, ctx: Context, figures, table: str, argv, wall: fl
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = argparse.ArgumentParser(prog="bench/run.py", description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="CI mode: < 60 s, n = 1..2 only")
+    ap.add_argument("--quick", action="store_true", help="CI mode: < 90 s, n = 1..2 only")
     ap.add_argument("--out", type=Path, default=None,
                     help="results file (default bench/RESULTS.md, or bench/RESULTS-quick.md "
                          "with --quick)")
