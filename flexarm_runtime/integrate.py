@@ -20,7 +20,7 @@ from .jit import compiled, native
 __all__ = ["ContinuousLoop", "Segment", "run_continuous", "EVENT_TOL"]
 
 #: Accuracy of a located switching instant, s.
-EVENT_TOL = 1e-6
+EVENT_TOL = 1e-9
 
 
 @dataclass
@@ -128,18 +128,30 @@ def _advance(loop: ContinuousLoop, x0, P, T):
 
 
 def _locate_event(loop: ContinuousLoop, x0, P, t0, dt):
-    """Bisection for the first g <= 0 in (t0, t0 + dt] starting from x0 at t0."""
-    lo, hi = 0.0, dt
-    x_hi = _advance(loop, x0, P, hi)
+    """First g <= 0 in (t0, t0 + dt] from x0 at t0, to EVENT_TOL.
+
+    One CVODES run on a 1 us grid brackets the crossing; bisection over that
+    microsecond refines it (short spans are cheap).  The high-gain designs
+    (case 3E) turn a 1e-7 s shift of the switch into 4e-6 of their figures.
+    """
+    fine = 1e-6
+    steps = int(round(dt / fine))
+    X = np.array(loop.grid_integrator(fine, steps)(x0=x0, p=P)["xf"])
+    g, _ = loop.check(X, P)
+    hit = np.flatnonzero(g <= 0)
+    i = int(hit[0]) if hit.size else steps - 1
+    x_lo = x0 if i == 0 else X[:, i - 1]
+    lo, hi, x_hi = 0.0, fine, X[:, i]
     while hi - lo > EVENT_TOL:
         mid = 0.5 * (lo + hi)
-        x_mid = _advance(loop, x0, P, mid)
-        g, _ = loop.check(x_mid[:, None], P)
-        if g[0] <= 0:
+        x_mid = _advance(loop, x_lo, P, mid)
+        if x_mid is None:
+            break
+        if loop.check(x_mid[:, None], P)[0][0] <= 0:
             hi, x_hi = mid, x_mid
         else:
             lo = mid
-    return t0 + hi, x_hi
+    return t0 + i * fine + hi, x_hi
 
 
 def _locate_failure(loop: ContinuousLoop, x0, P, t0, dt, steps):

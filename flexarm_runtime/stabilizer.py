@@ -11,12 +11,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import hashlib
+import os
+import tempfile
 import warnings
 
-import control
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from .build import cache_dir
 from .command import characteristic
 from .model import Model
 from .params import ArmParams
@@ -64,12 +67,39 @@ def pole_mismatch(got, want) -> float:
     return float(cost[rows, cols].max())
 
 
+def _cached_gain(kind: str, arrays, compute) -> np.ndarray:
+    """F from ``compute()``, cached on disk under the sha256 of the design's inputs.
+
+    The design is deterministic in (A, B, poles or weights) and python-control's
+    version; caching it spares a run the ~1 s import of python-control.
+    """
+    from importlib.metadata import version
+    h = hashlib.sha256(f"{kind} control={version('control')}".encode())
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(str(a.shape).encode() + str(a.dtype).encode() + a.tobytes())
+    path = cache_dir() / "designs" / f"{kind}_{h.hexdigest()[:24]}.npy"
+    if path.exists():
+        return np.load(path)
+    F = np.asarray(compute(), dtype=float)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npy")
+    with os.fdopen(fd, "wb") as fh:
+        np.save(fh, F)
+    os.replace(tmp, path)
+    return F
+
+
 def _place(A, B, poles) -> np.ndarray:
     """control.place, then a check that eig(A - B F) really is the requested set."""
-    with warnings.catch_warnings():
-        # YT's "convergence" is about the robustness objective, not the placement itself.
-        warnings.filterwarnings("ignore", message="Convergence was not reached")
-        F = np.asarray(control.place(A, B, poles))
+    def compute():
+        import control  # only on a cache miss: it costs ~1 s at start-up
+        with warnings.catch_warnings():
+            # YT's "convergence" is about the robustness objective, not the placement itself.
+            warnings.filterwarnings("ignore", message="Convergence was not reached")
+            return control.place(A, B, poles)
+
+    F = _cached_gain("place", (A, B, np.asarray(poles, dtype=complex)), compute)
     got = np.linalg.eigvals(A - B @ F)
     want = np.asarray(poles, dtype=complex)
     if pole_mismatch(got, want) > 1e-6:
@@ -125,7 +155,12 @@ def design_plant_stabiliser(model: Model, p: ArmParams, theta_star, *, shift_rig
     A, B = model.linearize_plant(z_star, p)
     if method == "lqr":
         Q, R = lqr_weights if lqr_weights is not None else (np.eye(A.shape[0]), 1e-4 * np.eye(2))
-        F, _, _ = control.lqr(A, B, Q, R)
+
+        def compute():
+            import control
+            return control.lqr(A, B, Q, R)[0]
+
+        F = _cached_gain("lqr", (A, B, np.asarray(Q, float), np.asarray(R, float)), compute)
         return StabiliserDesign(F=np.asarray(F), A=A, B=B, z_star=z_star, u_star=u_star,
                                 requested=np.array([]), method="lqr", info={"Q": Q, "R": R})
     if method != "place":
