@@ -14,23 +14,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-# Same loop as derive's generated libraries (derive/c_templates.py), kept here so the bench does
-# not depend on derive's private names.
-_BATCH_TEMPLATE = """
-CASADI_SYMBOL_EXPORT int {name}_batch(casadi_int npts, const casadi_real** arg,
-    const casadi_int* in_stride, casadi_real** res, const casadi_int* out_stride,
-    casadi_int* iw, casadi_real* w) {{
-  const casadi_real* a[{n_in}];
-  casadi_real* r[{n_out}];
-  casadi_int t, i;
-  for (t = 0; t < npts; ++t) {{
-    for (i = 0; i < {n_in}; ++i) a[i] = arg[i] + t * in_stride[i];
-    for (i = 0; i < {n_out}; ++i) r[i] = res[i] + t * out_stride[i];
-    if ({name}(a, r, iw, w, 0)) return 1;
-  }}
-  return 0;
-}}
-"""
+from derive.c_templates import batch_loop
+
 
 CONTROLLERS = ("inverse", "simplified", "stabiliser_ch3", "stabiliser_ch5", "adaptive")
 LABELS = {
@@ -114,7 +99,7 @@ def compile_laws(laws: dict, folder: Path):
     src = folder / "flexarm_control.c"
     text = src.read_text()
     for name, (f, _, _) in laws.items():
-        text += _BATCH_TEMPLATE.format(name=name, n_in=f.n_in(), n_out=f.n_out())
+        text += batch_loop(name, f.n_in(), f.n_out())
     src.write_text(text)
     digest = hashlib.sha256(text.encode()).hexdigest()
     so = compile_library(src, digest, "flexarm_control")
