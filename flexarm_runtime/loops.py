@@ -88,8 +88,14 @@ def _plant_state(k: int, extra: dict) -> Layout:
 
 
 @lru_cache(maxsize=None)
-def inverse_loop(model: Model, command_poles: tuple, simplified: bool) -> LoopSpec:
-    """Chapters 3-4 closed loop, state (z, zd, c, w), parameters of :class:`Layout` ``params``."""
+def inverse_loop(model: Model, command_poles: tuple, simplified: bool,
+                 inversion_on_plant: bool = False) -> LoopSpec:
+    """Chapters 3-4 closed loop, state (z, zd, c, w), parameters of :class:`Layout` ``params``.
+
+    With ``inversion_on_plant`` the inversion reads the plant's parameters (MODEL.md's
+    default reading; ``p_inv`` is then ignored), so D, h, dV/dz and the Cholesky
+    factor are shared between law and plant in the generated code.
+    """
     k, nx = model.k, 2 * model.k + 2
     cmd = CommandGenerator(poles=command_poles)
     S = _plant_state(k, {"c": cmd.size, "w": 2})
@@ -101,7 +107,8 @@ def inverse_loop(model: Model, command_poles: tuple, simplified: bool) -> LoopSp
     th_c, th_c_d, th_c_dd = cmd.outputs(c, ps["theta_star"])
     F = ca.reshape(ps["F"], 2, nx)
     v = ps["s"] * inverse_stabiliser_term(F, z, zd, ps["q_star"], th_c, th_c_d, w)
-    u = inverse_law(model.casadi_function("inversion_terms"), z, zd, ps["p_inv"], th_c, th_c_d,
+    p_inv = ps["p_plant"] if inversion_on_plant else ps["p_inv"]
+    u = inverse_law(model.casadi_function("inversion_terms"), z, zd, p_inv, th_c, th_c_d,
                     th_c_dd, w, ps["G0"], ps["G1"], ps["G2"], v=v, simplified=simplified)
     zdd = model.casadi_function("forward_dynamics")(z, zd, u, ps["p_plant"])
     ode = ca.vertcat(zd, zdd, cmd.derivative(c, ps["theta_star"]), z[0:2] - th_c)

@@ -95,7 +95,8 @@ def _segment_traj(spec, seg, P, stab: bool, t_extra=None, x_extra=None) -> Traje
 
 def _run_inverse(model, case, plant, design, p_inv, t_end):
     d = _inverse_design(model, design, case.elastic_shift, case.elastic_poles)
-    spec = inverse_loop(model, tuple(case.command_poles), case.controller == "simplified")
+    spec = inverse_loop(model, tuple(case.command_poles), case.controller == "simplified",
+                        p_inv is plant)
     G0, G1, G2 = tracking_gains(TRACKING_POLES)
     P = spec.params.pack(p_plant=plant.as_vector(), p_inv=p_inv.as_vector(),
                          theta_star=THETA_STAR, G0=G0, G1=G1, G2=G2, F=d.F,
