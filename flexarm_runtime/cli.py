@@ -281,11 +281,166 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _sweep_inputs(args):
+    """(varies, links) from --vary/--link; every problem is a one-line UsageError."""
+    from .sweep import parse_link, parse_vary
+    try:
+        varies = [parse_vary(v, need_count=args.samples is None) for v in args.vary or []]
+        links = [parse_link(ln) for ln in args.link or []]
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if not varies:
+        raise UsageError("give at least one --vary NAME=START:STOP:COUNT")
+    return varies, links
+
+
+def _check_workers(workers):
+    if workers is not None and workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
+
+
+def _progress_bar(args, total_hint=None):
+    """A tqdm bar on stderr (points done / total, ETA) on a terminal, else None."""
+    if args.json or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total_hint, unit="point", file=sys.stderr)
+
+
+def _cmd_sweep(args) -> int:
+    from pathlib import Path
+    from .cases import get_case
+    from .sweep import make_points, run_sweep, sweep_plots
+    case = get_case(args.case)
+    _check_n(args.n)
+    _check_workers(args.workers)
+    _check_t_end(args.t_end)
+    varies, links = _sweep_inputs(args)
+    if args.samples is not None and args.samples < 1:
+        raise UsageError(f"--samples must be >= 1, got {args.samples}")
+    design = _load_param_file(args.design_params, "--design-params")
+    base = _plant_for(case, {})
+    try:
+        _, points = make_points(varies, links, args.samples, args.seed, base)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    bar = _progress_bar(args, len(points))
+    out = Path(args.out or f"out/sweep-{case.id}")
+    try:
+        res = run_sweep(case, varies, links, samples=args.samples, seed=args.seed, n=args.n,
+                        base=base, design=design, out=out, workers=args.workers,
+                        scheduler=args.scheduler, resume=args.resume,
+                        progress=bar.update if bar is not None else None,
+                        options={"t_end": args.t_end} if args.t_end is not None else None)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    plots = [] if res.interrupted else sweep_plots(res, res.param_columns[:len(varies)], out,
+                                                   grid=args.samples is None)
+    summary = {"case": case.id, "n": args.n, "points": res.total, "computed": res.computed,
+               "skipped": res.skipped, "outcomes": res.outcomes(), "table": str(res.path),
+               "plots": [str(p) for p in plots], "interrupted": res.interrupted,
+               "wall_s": round(res.wall_s, 3)}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"case {case.id}: {len(res.rows)} of {res.total} points ({res.computed} run, "
+              f"{res.skipped} from the existing table) in {res.wall_s:.1f} s; outcomes "
+              + ", ".join(f"{k} {v}" for k, v in sorted(res.outcomes().items())))
+        print(f"  wrote {res.path}")
+        for p in plots:
+            print(f"  wrote {p}")
+    if res.interrupted:
+        print(f"error: interrupted; kept {len(res.rows)} of {res.total} points in {res.path} "
+              "(rerun with --resume)", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _cmd_robustness(args) -> int:
+    from pathlib import Path
+    from .cases import get_case
+    from .robustness import robustness
+    case = get_case(args.case)
+    _check_n(args.n)
+    _check_workers(args.workers)
+    _check_t_end(args.t_end)
+    args.samples = None
+    varies, links = _sweep_inputs(args)
+    if len(varies) != 1:
+        raise UsageError("robustness takes exactly one --vary (use --link for tied parameters)")
+    design = _load_param_file(args.design_params, "--design-params")
+    bar = _progress_bar(args, varies[0].count if not args.no_simulate else None)
+    out = Path(args.out or f"out/robustness-{case.id}")
+    try:
+        rep = robustness(case, varies[0], links, n=args.n, design=design, out=out,
+                         workers=args.workers, scheduler=args.scheduler,
+                         progress=bar.update if bar is not None else None,
+                         simulate=not args.no_simulate, t_end=args.t_end)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    if args.json:
+        print(json.dumps(rep))
+        return 130 if rep.get("interrupted") else 0
+    name = rep["vary"]
+    fmt = lambda iv: ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in iv) or "none"  # noqa: E731
+    print(f"case {case.id}: design F on the plant over {name} ({len(rep['points'])} points)")
+    print(f"  linearly stable (max Re < 0) on the grid: {fmt(rep['stable_intervals'])}"
+          + (f"; zero crossings near {', '.join(f'{c:.4g}' for c in rep['zero_crossings'])}"
+             if rep["zero_crossings"] else ""))
+    if "captured_intervals" in rep:
+        print(f"  simulated: bounded on {fmt(rep['captured_intervals'])}, settled on "
+              f"{fmt(rep['settled_intervals'])}; linear verdict agrees with bounded at "
+              f"{rep['agree']}, with settled at {rep['agree_settled']} of {rep['compared']} points")
+    print(f"    {name:>10s}  {'max Re':>10s}  linear    simulated")
+    for r in rep["points"]:
+        sim = r.get("outcome") or "-"
+        if r.get("outcome") == "ok":
+            sim += ", settled" if r["settled"] else ", not settled"
+        print(f"    {r[name]:10.4g}  {r['max_real']:10.4g}  {r['linear']:8s}  {sim}")
+    for key in ("table", "sweep_table", "plot"):
+        if rep.get(key):
+            print(f"  wrote {rep[key]}")
+    if rep.get("interrupted"):
+        print("error: interrupted; the sweep table keeps the finished points (sweep --resume)",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+def _add_sweep_options(p, samples: bool):
+    p.add_argument("case", help="case id, see `flexarm cases`")
+    p.add_argument("--vary", action="append", metavar="NAME=START:STOP:COUNT",
+                   help="plant parameter (MODEL.md name, SI units) and its grid"
+                   + ("; repeatable (cartesian grid)" if samples else ""))
+    p.add_argument("--link", action="append", metavar="NAME=EXPR",
+                   help="tie a parameter to others, e.g. J_p=m_p/4 (numbers, names, + - * / **, "
+                   "parentheses); repeatable")
+    if samples:
+        p.add_argument("--samples", type=int, default=None,
+                       help="Monte-Carlo: N points uniform in the --vary ranges (COUNT optional)")
+        p.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed (default 0)")
+    p.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    p.add_argument("--t-end", type=float, default=None, help="simulated time, s (default the case's)")
+    p.add_argument("--design-params", metavar="FILE.toml", default=None,
+                   help="parameters of the arm the controller is designed for (default nominal)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local processes (default: the number of cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run on an existing Dask distributed cluster, e.g. tcp://host:8786")
+    p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="flexarm", description="Two-link elastic robot arm: model, controllers "
                  "and the cases of A. Das (1989).",
                  epilog="examples:\n  flexarm simulate 3B --out out/\n  flexarm linearize --closed-loop\n"
-                 "  flexarm animate 3B --out arm.gif\n  flexarm <command> --help   (each command's options)",
+                 "  flexarm animate 3B --out arm.gif\n  flexarm sweep 3B --vary m_p=2:8:61 --link J_p=m_p/4\n  flexarm <command> --help   (each command's options)",
                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     d = sub.add_parser("derive", help="derive the model for N modes and write generated/nN",
@@ -389,6 +544,41 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--design-params", metavar="FILE.toml", default=None,
                     help="parameters the controller is designed for (default nominal)")
     an.set_defaults(func=_cmd_animate)
+    sw = sub.add_parser("sweep", help="grid or Monte-Carlo sweep over plant parameters",
+                        description="Simulate a case over a grid (cartesian product of the --vary "
+                        "ranges) or a Monte-Carlo sample of plant parameters, the controller "
+                        "designed for the nominal (or --design-params) arm. Writes "
+                        "sweep-<CASE>.csv (point, parameters, INTERFACE.md metrics; rewritten "
+                        "as points finish, Ctrl-C keeps them) and plots against the varied "
+                        "parameter(s). Runs on a local process pool or, with --scheduler, on a "
+                        "Dask distributed cluster.",
+                        epilog="examples:\n  flexarm sweep 3B --vary m_p=2:8:61 --link J_p=m_p/4 "
+                        "--out out/sweep\n  flexarm sweep 3B --vary m_p=2:8 --vary EI2=400:700 "
+                        "--samples 200 --seed 1\n  flexarm sweep 3B --vary m_p=2:8:61 --link "
+                        "J_p=m_p/4 --scheduler tcp://127.0.0.1:8786 --resume",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_sweep_options(sw, samples=True)
+    sw.add_argument("--out", default=None, help="folder for the table and plots "
+                    "(default out/sweep-<CASE>)")
+    sw.add_argument("--resume", action="store_true",
+                    help="keep the points already in the table (same index and values)")
+    sw.set_defaults(func=_cmd_sweep)
+    ro = sub.add_parser("robustness", help="linear stable range of a design beside simulation",
+                        description="For each value of one plant parameter, the largest real "
+                        "part of the eigenvalues of the closed loop linearised at the terminal "
+                        "state (design F, plant model: (3.23) for chapters 3-4, (5.22) for "
+                        "chapter 5), the interval where it is negative, and beside it the "
+                        "sweep's simulated outcome on the same grid. Writes robustness-<CASE>.csv, "
+                        "the sweep table and a plot.",
+                        epilog="example:\n  flexarm robustness 3E --vary m_p=0.5:12:47 --link "
+                        "J_p=m_p/4 --out out/robust",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_sweep_options(ro, samples=False)
+    ro.add_argument("--out", default=None, help="folder for tables and plot "
+                    "(default out/robustness-<CASE>)")
+    ro.add_argument("--no-simulate", action="store_true",
+                    help="linear verdicts only, no simulated sweep")
+    ro.set_defaults(func=_cmd_robustness)
     return ap
 
 
