@@ -328,6 +328,7 @@ def batch(ctx: Context) -> list[Figure]:
 # --- rows 4-8: closed loop, CLI, reproduce, control steps, simulation vs n (rows_more.py) --
 
 import rows_more  # noqa: E402,F401  (registers its rows after the ones above)
+import sweep_rows  # noqa: E402,F401  (row 9: sweep throughput)
 
 
 # --- driver -----------------------------------------------------------------------------
