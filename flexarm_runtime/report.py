@@ -62,10 +62,8 @@ def run_jobs(jobs: dict, workers: int = 1, progress=None, on_error=None) -> dict
         for cid in groups:
             collect(_run_group(groups[cid]))
     else:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for fut in as_completed([pool.submit(_run_group, groups[cid]) for cid in order]):
-                collect(fut.result())
+        from .parallel import run_pool
+        run_pool(_run_group, [groups[cid] for cid in order], workers, collect)
     return {key: results[key] for key in jobs}
 
 

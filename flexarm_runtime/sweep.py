@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .params import ArmParams
+from .parallel import run_pool
 
 __all__ = ["Vary", "Link", "parse_vary", "parse_link", "make_points", "metric_columns",
            "run_chunk", "run_sweep", "SweepResult", "read_table", "sweep_plots"]
@@ -232,11 +233,6 @@ def run_chunk(task: tuple) -> list[tuple[int, dict]]:
     return out
 
 
-def _ignore_sigint():
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 # --- the table ---------------------------------------------------------------------------
 
 def _cell(v) -> str:
@@ -366,28 +362,13 @@ def run_sweep(case, varies, links=(), *, samples=None, seed=0, n=2, base=None, d
             for task in tasks:
                 collect(run_chunk(task))
         else:
-            _run_pool(workers, tasks, collect)
+            run_pool(run_chunk, tasks, workers, collect)
     except KeyboardInterrupt:
         interrupted = True
         write()
     ordered = [rows[i] for i in sorted(rows)]
     return SweepResult(case.id, columns, param_cols, ordered, path, done_now, skipped,
                        len(points), interrupted, time.perf_counter() - t0)
-
-
-def _run_pool(workers, tasks, collect):
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), initializer=_ignore_sigint)
-    try:
-        for fut in as_completed([pool.submit(run_chunk, t) for t in tasks]):
-            collect(fut.result())
-    except KeyboardInterrupt:
-        procs = list(getattr(pool, "_processes", {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for p in procs:  # our own workers: stop the chunks they are in
-            p.terminate()
-        raise
-    pool.shutdown()
 
 
 def _run_dask(address, tasks, collect):
