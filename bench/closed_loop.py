@@ -10,7 +10,6 @@ switched on (terminal solve_ivp event, then a second solve_ivp) where the state 
 """
 from __future__ import annotations
 
-import time
 
 import numpy as np
 

@@ -2,7 +2,6 @@
 simulation time against n.  Imported by ``run.py`` (registration order = table order)."""
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys

@@ -29,14 +29,14 @@ def sweep_throughput(ctx: Context) -> list[Figure]:
     run_sweep("3B", [parse_vary("m_p=3:4:2")], links, workers=workers)   # warm compile caches
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        pool = run_sweep("3B", varies, links, workers=workers, out=f"{tmp}/pool")
+        run_sweep("3B", varies, links, workers=workers, out=f"{tmp}/pool")
         t_pool = time.perf_counter() - t0
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           dashboard_address=None) as cluster, Client(cluster) as client:
             client.run(lambda: None)
             t0 = time.perf_counter()
-            dask = run_sweep("3B", varies, links, scheduler=cluster.scheduler_address,
-                             out=f"{tmp}/dask")
+            run_sweep("3B", varies, links, scheduler=cluster.scheduler_address,
+                      out=f"{tmp}/dask")
             t_dask = time.perf_counter() - t0
         same = (open(f"{tmp}/pool/sweep-3B.csv").read() == open(f"{tmp}/dask/sweep-3B.csv").read())
     ctx.log(f"sweep {npts} points: pool {t_pool:.1f} s, dask {t_dask:.1f} s, tables identical: {same}")

@@ -74,11 +74,6 @@ def cholesky_solve(A: ca.SX, B: ca.SX) -> ca.SX:
     return X
 
 
-def _inverse_2x2(M: ca.SX) -> ca.SX:
-    det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-    return ca.vertcat(ca.horzcat(M[1, 1], -M[0, 1]), ca.horzcat(-M[1, 0], M[0, 0])) / det
-
-
 def build_functions(eq: ArmEquations) -> dict[str, ca.Function]:
     """Translate the formed equations into the CasADi functions of the module table."""
     n, k = eq.n, eq.k
