@@ -75,27 +75,33 @@ class ContinuousLoop:
         T = ca.MX.sym("T")
         return {"x": X, "p": ca.vertcat(P, T), "ode": T * self._fun("rhs")(X, P)}
 
-    def _options(self) -> dict:
-        # Adams with functional iteration: the elastic modes are undamped oscillators that
-        # the step must resolve anyway, so there is no stiffness to buy off with Newton
-        # steps; BDF's stability on the imaginary axis costs steps.  10 s of 3B: 55 ms
-        # against 92 ms (Adams, Newton) and 270 ms per 2 s (BDF on the SX VM); same result.
-        return {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 500000,
-                "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional"}
+    def _options(self, stiff: bool) -> dict:
+        # Adams with functional iteration by default: the elastic modes are undamped
+        # oscillators that the step must resolve anyway, so there is no stiffness to buy
+        # off with Newton steps (10 s of 3B: 55 ms against 92 ms Adams/Newton, 270 ms per
+        # 2 s BDF on the SX VM; same result).  A loop with a fast real pole (chapter 5's
+        # LQR gain puts one at -6e4) is stiff: BDF with Newton steps (22 s: 0.1 s against
+        # 4.6 s), the Newton matrix from finite differences of the compiled RHS.
+        method = {"linear_multistep_method": "bdf", "nonlinear_solver_iteration": "newton"} \
+            if stiff else {"linear_multistep_method": "adams",
+                           "nonlinear_solver_iteration": "functional"}
+        return {"abstol": self.atol, "reltol": self.rtol, "max_num_steps": 500000, **method}
 
-    def grid_integrator(self, dt: float, steps: int) -> ca.Function:
-        key = ("grid", dt, steps)
+    def grid_integrator(self, dt: float, steps: int, stiff: bool = False) -> ca.Function:
+        key = ("grid", dt, steps, stiff)
         if key not in self._cache:
             self._cache[key] = ca.integrator("grid", "cvodes", self._dae(False), 0.0,
-                                             list(dt * np.arange(1, steps + 1)), self._options())
+                                             list(dt * np.arange(1, steps + 1)),
+                                             self._options(stiff))
         return self._cache[key]
 
-    def span_integrator(self) -> ca.Function:
+    def span_integrator(self, stiff: bool = False) -> ca.Function:
         """x(T) from x(0) for a duration T given as the last parameter (time-scaled ODE)."""
-        if "span" not in self._cache:
-            self._cache["span"] = ca.integrator("span", "cvodes", self._dae(True), 0.0, 1.0,
-                                                self._options())
-        return self._cache["span"]
+        key = ("span", stiff)
+        if key not in self._cache:
+            self._cache[key] = ca.integrator("span", "cvodes", self._dae(True), 0.0, 1.0,
+                                             self._options(stiff))
+        return self._cache[key]
 
     def evaluate_outputs(self, X: np.ndarray, P: np.ndarray) -> dict:
         """Outputs at the columns of X (nx, N) -> dict name -> (N, size)."""
@@ -119,9 +125,9 @@ class Segment:
     x_stop: np.ndarray | None
 
 
-def _advance(loop: ContinuousLoop, x0, P, T):
+def _advance(loop: ContinuousLoop, x0, P, T, stiff=False):
     try:
-        x = np.array(loop.span_integrator()(x0=x0, p=np.append(P, T))["xf"]).ravel()
+        x = np.array(loop.span_integrator(stiff)(x0=x0, p=np.append(P, T))["xf"]).ravel()
     except RuntimeError:
         return None
     return x if np.all(np.isfinite(x)) else None
@@ -154,11 +160,11 @@ def _locate_event(loop: ContinuousLoop, x0, P, t0, dt):
     return t0 + i * fine + hi, x_hi
 
 
-def _locate_failure(loop: ContinuousLoop, x0, P, t0, dt, steps):
+def _locate_failure(loop: ContinuousLoop, x0, P, t0, dt, steps, stiff=False):
     """First grid time in the chunk where integration fails or leaves the bounds."""
     x = x0
     for i in range(1, steps + 1):
-        x = _advance(loop, x, P, dt)
+        x = _advance(loop, x, P, dt, stiff)
         if x is None:
             return t0 + i * dt
         _, b = loop.check(x[:, None], P)
@@ -168,7 +174,8 @@ def _locate_failure(loop: ContinuousLoop, x0, P, t0, dt, steps):
 
 
 def run_continuous(loop: ContinuousLoop, x0: np.ndarray, P: np.ndarray, t0: float, t_end: float,
-                   dt: float = 1e-3, chunk: int = 250, use_event: bool = True) -> Segment:
+                   dt: float = 1e-3, chunk: int = 250, use_event: bool = True,
+                   stiff: bool = False) -> Segment:
     """Integrate from (t0, x0) to t_end on a grid of spacing dt, or until the event or divergence.
 
     Returns the grid samples including the start; on an event, ``x_stop`` is the
@@ -180,7 +187,7 @@ def run_continuous(loop: ContinuousLoop, x0: np.ndarray, P: np.ndarray, t0: floa
     # so every run samples the same instants and ends exactly at t_end.
     t_grid = np.ceil(t0 / dt - 1e-9) * dt
     if t_grid - t0 > 1e-12 and t_grid <= t_end + 1e-12:
-        x_next = _advance(loop, x, P, t_grid - t0)
+        x_next = _advance(loop, x, P, t_grid - t0, stiff)
         if x_next is None:
             return Segment(np.array(ts), np.array(xs), "unbounded", t_grid, None)
         x, t = x_next, t_grid
@@ -194,7 +201,7 @@ def run_continuous(loop: ContinuousLoop, x0: np.ndarray, P: np.ndarray, t0: floa
     while done < n_total:
         steps = min(chunk, n_total - done)
         try:
-            X = np.array(loop.grid_integrator(dt, steps)(x0=x, p=P)["xf"])
+            X = np.array(loop.grid_integrator(dt, steps, stiff)(x0=x, p=P)["xf"])
             ok = np.all(np.isfinite(X))
         except RuntimeError:
             ok = False
@@ -216,6 +223,6 @@ def run_continuous(loop: ContinuousLoop, x0: np.ndarray, P: np.ndarray, t0: floa
             ts.extend(t + dt * np.arange(1, steps + 1)); xs.extend(X.T)
             x, t, done = X[:, -1], t + steps * dt, done + steps
         else:
-            t_fail = _locate_failure(loop, x, P, t, dt, steps)
+            t_fail = _locate_failure(loop, x, P, t, dt, steps, stiff)
             return Segment(np.array(ts), np.array(xs), "unbounded", t_fail, None)
     return Segment(np.array(ts), np.array(xs), "end", t, x)

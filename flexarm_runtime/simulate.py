@@ -120,6 +120,15 @@ def _run_inverse(model, case, plant, design, p_inv, t_end):
     return traj, d
 
 
+#: A design whose closed loop has a real part beyond this (1/s) is integrated as stiff.
+STIFF_RATE = 1e3
+
+
+def _is_stiff(design: StabiliserDesign) -> bool:
+    """A closed-loop pole far left of the elastic modes' resolution makes the loop stiff."""
+    return bool(np.max(-design.closed_loop_poles.real) > STIFF_RATE)
+
+
 @lru_cache(maxsize=16)
 def _adaptive_phase(model: Model, plant: ArmParams, sample_rate: float, t_switch: float):
     """The sampled adaptive phase up to the switch: (Trajectory, stop, t_stop, state at the end).
@@ -163,7 +172,8 @@ def _run_chapter5(model, case, plant, design, t_end, sample_rate, stabiliser_opt
     P = spec.params.pack(p_plant=plant.as_vector(), theta_star=THETA_STAR, F=d.F,
                          q_star=d.z_star[2:], u_star=d.u_star)
     x0 = np.concatenate([x_ph, np.zeros(2)])
-    seg = run_continuous(spec.loop, x0, P, t_switch, t_end, GRID, use_event=False)
+    seg = run_continuous(spec.loop, x0, P, t_switch, t_end, GRID, use_event=False,
+                         stiff=_is_stiff(d))
     parts.append(_segment_traj(spec, seg, P, True))
     return Trajectory.concatenate(parts, t_switch=t_switch,
                                   outcome="ok" if seg.stop == "end" else "unbounded",
