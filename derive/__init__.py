@@ -7,7 +7,9 @@ Pipeline, one module per step:
 * :mod:`derive.lagrange`  -- D(z), h(z, zd), dV/dz, d2V/dz2, tip deflections (SymPy);
 * :mod:`derive.to_casadi` -- SymPy expressions to CasADi SX graphs;
 * :mod:`derive.functions` -- the named CasADi functions (model, forward dynamics, linearisations);
-* :mod:`derive.codegen`   -- render C, write ``generated/n<N>/`` atomically with a manifest.
+* :mod:`derive.codegen`   -- render C, write ``generated/n<N>/`` atomically with a manifest;
+* :mod:`derive.fingerprint`, :mod:`derive.c_templates` -- content hashes and the C batch loop,
+  free of SymPy/CasADi imports so the runtime can use them.
 
 Run ``python -m derive --n N`` (what ``make derive N=N`` and ``flexarm derive`` call).
 """
