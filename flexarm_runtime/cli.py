@@ -11,7 +11,7 @@ import sys
 __all__ = ["main", "build_parser", "UsageError"]
 
 from .cli_args import UsageError, _Parser
-from .cli_model import _cmd_derive, _cmd_frequencies, _cmd_params, _cmd_linearize
+from .cli_model import _cmd_derive, _cmd_frequencies, _cmd_params, _cmd_linearize, _cmd_validate
 from .cli_runs import _cmd_cases, _cmd_simulate, _cmd_reproduce, _cmd_animate
 from .cli_sweep import _cmd_sweep, _cmd_robustness
 
@@ -182,6 +182,17 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--no-simulate", action="store_true",
                     help="linear verdicts only, no simulated sweep")
     ro.set_defaults(func=_cmd_robustness)
+    va = sub.add_parser("validate", help="assumed-mode frequencies beside a finite-element model",
+                        description="Locked-joint natural frequencies at theta = (90, 60) deg, "
+                        "gravity off: the assumed-mode model for n = 1 .. N-MAX beside a planar "
+                        "Euler-Bernoulli frame finite-element model of the same arm (motor and "
+                        "payload as nodal masses and inertias), with relative errors. Models for "
+                        "n other than 2 are derived into a temporary folder (about 10 s each).",
+                        epilog="example: flexarm validate --n-max 4")
+    va.add_argument("--n-max", type=int, default=6, help="largest n (default 6)")
+    va.add_argument("--elements", type=int, default=80, help="elements per link (default 80)")
+    va.add_argument("--json", action="store_true", help="print one JSON list of rows")
+    va.set_defaults(func=_cmd_validate)
     return ap
 
 

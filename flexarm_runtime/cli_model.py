@@ -84,3 +84,17 @@ def _cmd_linearize(args) -> int:
             zs = "-" if zeta is None else f"{zeta:.5f}"
             print(f"    {lam:>30s}  {wn:12.6g}  {zs:>9s}")
     return 0
+
+
+def _cmd_validate(args) -> int:
+    from .fem import format_table, validation_table
+    if args.n_max < 1:
+        raise UsageError(f"--n-max must be >= 1, got {args.n_max}")
+    if args.elements < 4:
+        raise UsageError(f"--elements must be >= 4 per link, got {args.elements}")
+    rows = validation_table(ns=range(1, args.n_max + 1), elements=args.elements)
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(format_table(rows), end="")
+    return 0
