@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from derive.fingerprint import GENERATED_DIR, derivation_hash, file_hash, model_dir
+from derive.fingerprint import DERIVE_DIR, GENERATED_DIR, derivation_hash, file_hash, model_dir
 
 from .build import compile_library
 from .compiled import CompiledLibrary
@@ -209,6 +209,21 @@ class Model:
 _CACHE: dict = {}
 
 
+def _stamp(n: int, root: Path) -> tuple:
+    """(size, mtime_ns) of every file the check reads: generated files and derive/ sources."""
+    folder = model_dir(n, root)
+    paths = [folder / "manifest.json", folder / "functions.json",
+             *sorted(folder.glob("*.c")), *sorted(DERIVE_DIR.glob("*.py"))]
+    out = []
+    for path in paths:
+        try:
+            st = path.stat()
+            out.append((str(path), st.st_size, st.st_mtime_ns))
+        except OSError:
+            out.append((str(path), None, None))
+    return tuple(out)
+
+
 def load_model(n: int = 2, root: Path | None = None) -> Model:
     """Load the compiled model with ``n`` modes per link from ``generated/n<N>``.
 
@@ -220,10 +235,17 @@ def load_model(n: int = 2, root: Path | None = None) -> Model:
         raise ValueError(f"n must be an integer >= 1 (modes per link), got {n!r}")
     n = int(n)
     root = Path(root or GENERATED_DIR)
-    with _shared_lock(root, n):
-        manifest, c_path, serialised = _check(n, root)
-        key = (str(root), n, manifest["c_sha256"])
-        if key not in _CACHE:
+    key = (str(root.resolve()), n)
+    # Every call re-verifies, but hashing (~3 ms) only happens when a file the check
+    # reads changed size or mtime since the last verification.
+    stamp = _stamp(n, root)
+    cached = _CACHE.get(key)
+    if cached is None or cached[0] != stamp:
+        with _shared_lock(root, n):
+            manifest, c_path, serialised = _check(n, root)
             so = compile_library(c_path, manifest["c_sha256"], manifest["library"])
-            _CACHE[key] = Model(manifest, CompiledLibrary(so, manifest["functions"]), serialised)
-    return _CACHE[key]
+            model = cached[1] if cached is not None and \
+                cached[1].manifest["c_sha256"] == manifest["c_sha256"] else \
+                Model(manifest, CompiledLibrary(so, manifest["functions"]), serialised)
+            _CACHE[key] = (_stamp(n, root), model)
+    return _CACHE[key][1]
