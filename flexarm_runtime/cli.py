@@ -16,6 +16,20 @@ from .cli_runs import _cmd_cases, _cmd_simulate, _cmd_reproduce, _cmd_animate
 from .cli_sweep import _cmd_sweep, _cmd_robustness
 
 
+def _add_case_options(p):
+    """The options :func:`cli_args.case_setup` reads: CASE, --n, --t-end, --set, --params, --design-params."""
+    p.add_argument("case", help="case id, see `flexarm cases`")
+    p.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    p.add_argument("--t-end", type=float, default=None, help="simulated time, s (default the case's)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a plant parameter (MODEL.md name, SI units); repeatable")
+    p.add_argument("--params", metavar="FILE.toml", default=None,
+                   help="plant parameters from a file (see `flexarm params`); the case's payload "
+                   "and --set apply on top")
+    p.add_argument("--design-params", metavar="FILE.toml", default=None,
+                   help="parameters of the arm the controller is designed for (default nominal)")
+
+
 def _add_sweep_options(p, samples: bool):
     p.add_argument("case", help="case id, see `flexarm cases`")
     p.add_argument("--vary", action="append", metavar="NAME=START:STOP:COUNT",
@@ -71,22 +85,13 @@ def build_parser() -> argparse.ArgumentParser:
                        "  flexarm params > arm.toml; flexarm simulate 3B --params arm.toml "
                        "--design-params arm.toml",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    s.add_argument("case", help="case id, see `flexarm cases`")
-    s.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
-    s.add_argument("--set", action="append", metavar="NAME=VALUE",
-                   help="override a plant parameter (MODEL.md name, SI units); repeatable")
-    s.add_argument("--t-end", type=float, default=None, help="simulated time, s")
+    _add_case_options(s)
     s.add_argument("--inversion-model", choices=["plant", "nominal"], default="plant",
                    help="arm the inversion evaluates (MODEL.md; default plant)")
     s.add_argument("--sample-rate", type=float, default=1e6,
                    help="adaptive controller's zero-order-hold rate, Hz (chapter 5; default 1e6)")
     s.add_argument("--stabiliser-method", choices=["place", "lqr"], default="place",
                    help="chapter 5 stabiliser: pole shift -|Re|-2 (default) or the LQR fallback")
-    s.add_argument("--params", metavar="FILE.toml", default=None,
-                   help="plant parameters from a file (see `flexarm params`); the case's payload "
-                   "and --set apply on top")
-    s.add_argument("--design-params", metavar="FILE.toml", default=None,
-                   help="parameters of the arm the controller is designed for (default nominal)")
     s.add_argument("--out", default=None,
                    help="write CSV, JSON, PNG and <CASE>-poles.png (stabiliser poles) into this folder")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -134,18 +139,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "exaggerated by --exaggerate, motor and payload as markers, Y horizontal "
                         "and gravity (+X) pointing down.",
                         epilog="example: flexarm animate 3B --out arm.gif --exaggerate 20 --fps 15")
-    an.add_argument("case", help="case id, see `flexarm cases`")
+    _add_case_options(an)
     an.add_argument("--out", required=True, metavar="FILE.gif", help="GIF file to write")
     an.add_argument("--exaggerate", type=float, default=10.0,
                     help="deflection exaggeration factor (default 10; 1 = true scale)")
     an.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
-    an.add_argument("--t-end", type=float, default=None, help="simulated time, s (default the case's)")
-    an.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
-    an.add_argument("--set", action="append", metavar="NAME=VALUE",
-                    help="override a plant parameter (MODEL.md name, SI units); repeatable")
-    an.add_argument("--params", metavar="FILE.toml", default=None, help="plant parameters from a file")
-    an.add_argument("--design-params", metavar="FILE.toml", default=None,
-                    help="parameters the controller is designed for (default nominal)")
     an.set_defaults(func=_cmd_animate)
     sw = sub.add_parser("sweep", help="grid or Monte-Carlo sweep over plant parameters",
                         description="Simulate a case over a grid (cartesian product of the --vary "
