@@ -24,10 +24,19 @@ from .loops import Layout, physical_bound
 from .jit import compiled
 from .model import Model
 
-__all__ = ["AdaptiveLoop", "adaptive_loop", "run_adaptive", "MAX_SUBSTEP"]
+__all__ = ["AdaptiveLoop", "adaptive_loop", "run_adaptive", "rk4_hold", "MAX_SUBSTEP"]
 
 #: Largest RK4 step of the plant inside one sample, s (h * 1400 rad/s = 0.14).
 MAX_SUBSTEP = 1e-4
+
+
+def rk4_hold(f, y, h):
+    """One classical RK4 step of ``y' = f(y, t)`` from t = 0 over h (SX); t is the time into the step."""
+    k1 = f(y, 0)
+    k2 = f(y + h / 2 * k1, h / 2)
+    k3 = f(y + h / 2 * k2, h / 2)
+    k4 = f(y + h * k3, h)
+    return y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 @dataclass
@@ -71,11 +80,7 @@ def adaptive_loop(model: Model, reference: ReferenceModel, design: AdaptiveDesig
     h = sample_period / n_sub
     yn = y
     for _ in range(n_sub):
-        k1 = f_rhs(yn, u, p)
-        k2 = f_rhs(yn + h / 2 * k1, u, p)
-        k3 = f_rhs(yn + h / 2 * k2, u, p)
-        k4 = f_rhs(yn + h * k3, u, p)
-        yn = yn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        yn = rk4_hold(lambda yy, _t: f_rhs(yy, u, p), yn, h)
     z_n, zd_n, c_n = yn[:k], yn[k:2 * k], yn[2 * k:]
     th_cn, _, _ = reference.outputs(c_n, ps["theta_star"])
     tip_n = tipf(z_n, ps["p_plant"])

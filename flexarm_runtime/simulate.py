@@ -16,10 +16,13 @@ import numpy as np
 from .cases import Case, get_case
 from .command import ReferenceModel, tracking_gains
 from .controllers import AdaptiveDesign
+from .digital import digital_loop, initial_state, pack_params, run_digital
+from .hardware import Hardware
 from .integrate import run_continuous
 from .loops import inverse_loop, plant_stabiliser_loop
 from .metrics import Trajectory, compute_metrics
 from .model import Model, load_model
+from .observer import ObserverDesign, design_observer
 from .params import ArmParams
 from .sampled import adaptive_loop, run_adaptive
 from .stabilizer import StabiliserDesign, design_inverse_stabiliser, design_plant_stabiliser
@@ -50,6 +53,10 @@ class SimulationResult:
     wall_s: float
     sample_rate: float | None = None
     complete: "SimulationResult | None" = None
+    hardware: Hardware | None = None
+    observer: ObserverDesign | None = None
+    #: (N, 4) theta_hat - theta (rad) and tip_hat - tip (m) on the trajectory's grid.
+    estimation_error: np.ndarray | None = None
 
     def summary(self) -> dict:
         """The INTERFACE.md JSON object of this run."""
@@ -62,6 +69,16 @@ class SimulationResult:
             out["sample_rate_hz"] = self.sample_rate
         if self.stabiliser is not None and self.stabiliser.method != "place":
             out["stabiliser_method"] = self.stabiliser.method
+        if self.hardware is not None:
+            out["hardware"] = self.hardware.summary()
+        if self.estimation_error is not None and len(self.estimation_error):
+            e = np.abs(self.estimation_error)
+            after = self.trajectory.stabiliser
+            out["estimation"] = {
+                "theta_err_max_deg": [round(float(v), 6) for v in np.degrees(e[:, :2].max(0))],
+                "tip_err_max_cm": [round(float(v), 6) for v in 100 * e[:, 2:].max(0)],
+                "tip_err_rms_stabilised_cm": ([round(float(v), 6) for v in 100 * np.sqrt(
+                    np.mean(self.estimation_error[after, 2:] ** 2, axis=0))] if after.any() else None)}
         if self.complete is not None:
             out["complete"] = {k: v for k, v in self.complete.summary().items()
                                if k not in ("case", "n")}
@@ -180,10 +197,55 @@ def _run_chapter5(model, case, plant, design, t_end, sample_rate, stabiliser_opt
                                   t_unbounded=seg.t_stop if seg.stop == "unbounded" else None), d
 
 
+@lru_cache(maxsize=32)
+def _observer(model: Model, design: ArmParams, z_star_key: tuple, hardware: Hardware) -> ObserverDesign:
+    return design_observer(hardware.observer, model, design, np.array(z_star_key),
+                           hardware.sample_period, hardware.sensors, poles=hardware.observer_poles)
+
+
+def _run_digital(model, case, plant, design, p_inv, hardware: Hardware, t_end, stabiliser_opts):
+    """The case's controller as a digital controller (:mod:`.digital`): (traj, design, observer, est)."""
+    k, T = model.k, hardware.sample_period
+    _, frac = hardware.delay_split
+    structure = dict(observer=hardware.observer is not None, split_delay=frac > 0)
+    if case.chapter in (3, 4):
+        d = _inverse_design(model, design, case.elastic_shift, case.elastic_poles)
+        loop = digital_loop(model, "inverse", T, command_poles=tuple(case.command_poles),
+                            simplified=case.controller == "simplified", **structure)
+        extra = dict(gains=tracking_gains(TRACKING_POLES), may_switch=case.stabiliser == "switched")
+    else:
+        d = _plant_design(model, design, *stabiliser_opts)
+        loop = digital_loop(model, "chapter5", T, **structure)
+        t_sw = (case.switch_time or 0.0) if case.controller == "adaptive" else 0.0
+        extra = dict(k_switch=int(round(t_sw / T)))
+    obs = _observer(model, design, tuple(d.z_star), hardware) if hardware.observer else None
+    P = pack_params(loop, plant=plant, p_inv=p_inv, theta_star=THETA_STAR, stabiliser=d,
+                    hardware=hardware, observer=obs, **extra)
+    run = run_digital(loop, initial_state(loop, k), P, t_end, hardware.sensors.seed,
+                      noisy=not hardware.sensors.ideal)
+    u, th_c, th_c_d, tip, _, est = (np.array(v).T for v in loop.record.map(len(run.t))(
+        run.X.T, np.repeat(P[:, None], len(run.t), axis=1)))
+    S, last = loop.state, run.X[-1]
+    if case.chapter in (3, 4):
+        on = S.unpack(run.X, "s")[:, 0] > 0.5
+        t_switch = float(S.unpack(last, "t_sw")[0]) if on.any() else None
+    else:
+        on = run.t >= extra["k_switch"] * T - 1e-12
+        t_switch = extra["k_switch"] * T
+    peaks = {"u_m": S.unpack(last, "u_max"), "thd_m": S.unpack(last, "thd_max"),
+             "ue_m": S.unpack(last, "tip_max"), "the_m": S.unpack(last, "err_max")}
+    ok = run.outcome == "end"
+    traj = Trajectory(t=run.t, z=run.X[:, :k], zd=run.X[:, k:2 * k], theta_c=th_c, theta_c_d=th_c_d,
+                      u=u, tip=tip, stabiliser=on, outcome="ok" if ok else "unbounded",
+                      t_unbounded=None if ok else run.t_stop, t_switch=t_switch, peaks=peaks)
+    return traj, d, obs, (est if obs is not None else None)
+
+
 def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
              design_params: ArmParams | None = None, inversion_model: str = "plant",
              t_end: float | None = None, sample_rate: float = DEFAULT_SAMPLE_RATE,
-             stabiliser_opts: tuple = (2.0, 2.0, "place"), compare: bool = True) -> SimulationResult:
+             stabiliser_opts: tuple = (2.0, 2.0, "place"), compare: bool = True,
+             hardware: Hardware | None = None) -> SimulationResult:
     """Simulate a case of the thesis.
 
     Parameters
@@ -202,6 +264,10 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
         Adaptive controller's zero-order-hold rate, Hz (chapter 5).
     stabiliser_opts : (shift_rigid, shift_elastic, method)
         Chapter 5 stabiliser design.
+    hardware : Hardware, optional
+        Run the controller as a digital controller on real actuators, optionally
+        from the sensors through an observer (:mod:`.hardware`); ``sample_rate``
+        is then ignored (the hardware's rate applies to every law).
     """
     case = get_case(case) if isinstance(case, str) else case
     if inversion_model not in INVERSION_MODELS:
@@ -215,8 +281,13 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
     plant = plant or design.replace(**case.plant)
     model = load_model(n)
     t0 = time.perf_counter()
-    if case.chapter in (3, 4):
-        p_inv = plant if inversion_model == "plant" else design
+    obs = est = None
+    p_inv = plant if inversion_model == "plant" else design
+    if hardware is not None:
+        traj, d, obs, est = _run_digital(model, case, plant, design, p_inv, hardware, t_end,
+                                         stabiliser_opts)
+        rate = None
+    elif case.chapter in (3, 4):
         traj, d = _run_inverse(model, case, plant, design, p_inv, t_end)
         rate = None
     else:
@@ -226,8 +297,10 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
     metrics = compute_metrics(traj, THETA_STAR, model.tip_deflection(z_plant, plant))
     result = SimulationResult(case=case, n=n, plant=plant, design_params=design,
                               inversion_model=inversion_model, stabiliser=d, trajectory=traj,
-                              metrics=metrics, wall_s=time.perf_counter() - t0, sample_rate=rate)
+                              metrics=metrics, wall_s=time.perf_counter() - t0, sample_rate=rate,
+                              hardware=hardware, observer=obs, estimation_error=est)
     if compare and case.compare_with:
         result.complete = simulate(case.with_controller(case.compare_with), n, plant, design,
-                                   inversion_model, t_end, sample_rate, stabiliser_opts, False)
+                                   inversion_model, t_end, sample_rate, stabiliser_opts, False,
+                                   hardware)
     return result

@@ -1,0 +1,267 @@
+"""Any case's controller as a digital controller on real actuators (:class:`.Hardware`).
+
+One sample period T, as a CasADi SX function of the loop state, that sample's
+sensor noise and the parameters:
+
+1. measure ``y = C x`` plus noise, quantised (:mod:`.sensors`);
+2. the laws read the estimate ``x_hat`` (observer) or the exact state;
+3. the case's law (:func:`_inverse_law_step` for chapters 3-4 with the N_s
+   switch, :func:`_chapter5_law_step` for the adaptive law then u* - F dx)
+   gives the torque u[k] and updates its memory (servo integral by the
+   sample-and-hold rule ``w += T (theta - theta_c)``);
+4. u[k] enters a delay line; the motors receive u[k - m] (and, for a fractional
+   delay f, u[k - m - 1] during the first f T of the period), saturated;
+5. plant, command generator and motor lag advance over T by RK4 steps of at most
+   :data:`~flexarm_runtime.sampled.MAX_SUBSTEP` (the lag in closed form);
+6. the observer predicts with the nonlinear model under u[k] (it does not know
+   the delay or the lag) and corrects with its gain (:mod:`.observer`).
+
+Samples are rolled into compiled C (mapaccum) so no Python runs per sample;
+running maxima of |u|, |theta'|, |tip| and |theta - theta_c| are in the state.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from .command import CommandGenerator, ReferenceModel
+from .controllers import (AdaptiveDesign, adaptive_law, inverse_law, inverse_stabiliser_term,
+                          plant_stabiliser_law)
+from .hardware import MAX_DELAY_SAMPLES, record_interval
+from .jit import compiled
+from .loops import Layout, physical_bound, switch_box
+from .model import Model
+from .sampled import MAX_SUBSTEP, rk4_hold
+from .sensors import N_OUTPUTS, measure
+
+__all__ = ["DigitalLoop", "digital_loop", "run_digital", "RECORDS_PER_CALL"]
+
+#: Records (1 ms each) advanced per call of the compiled loop.
+RECORDS_PER_CALL = 50
+
+
+@dataclass
+class DigitalLoop:
+    state: Layout
+    params: Layout
+    block: ca.Function      # (x, noise (4, per_record * R), P) -> states at R records
+    record: ca.Function     # (x, P) -> (u applied, theta_c, theta_c_d, tip, bound,
+    #                                  estimate error (theta_hat - theta, tip_hat - tip))
+    sample_period: float
+    per_record: int
+
+
+def _inverse_law_step(model, ps, xs, ze, zde, c, cmd, T, simplified):
+    """Chapters 3-4: torque and memory update (w, s, t_sw) from the estimate."""
+    th_c, th_c_d, th_c_dd = cmd.outputs(c, ps["theta_star"])
+    inside = switch_box(ze, zde, ps["theta_star"]) <= 0
+    s_new = ca.if_else(xs["s"] > 0.5, 1, ca.if_else(inside, ps["may_switch"], 0))
+    t_now = xs["count"] * T
+    t_sw = ca.if_else(ca.logic_and(xs["s"] < 0.5, s_new > 0.5), t_now, xs["t_sw"])
+    F = ca.reshape(ps["F"], 2, 2 * model.k + 2)
+    v = s_new * inverse_stabiliser_term(F, ze, zde, ps["q_star"], th_c, th_c_d, xs["w"])
+    u = inverse_law(model.casadi_function("inversion_terms"), ze, zde, ps["p_inv"], th_c,
+                    th_c_d, th_c_dd, xs["w"], ps["G0"], ps["G1"], ps["G2"], v=v,
+                    simplified=simplified)
+    memory = {"w": xs["w"] + T * (ze[0:2] - th_c), "s": s_new, "t_sw": t_sw}
+    return u, memory
+
+
+def _chapter5_law_step(model, ps, xs, ze, zde, c, ref, T, design: AdaptiveDesign):
+    """Chapter 5: adaptive law before sample ``k_switch``, then u* - F dx with its integral zs."""
+    th_c, th_c_d, _ = ref.outputs(c, ps["theta_star"])
+    adaptive = xs["count"] < ps["k_switch"]
+    u_ad, beta_rate = adaptive_law(design, ze[0:2] - th_c, zde[0:2] - th_c_d, xs["beta"], xs["eps"])
+    F = ca.reshape(ps["F"], 2, 2 * model.k + 2)
+    u_st = plant_stabiliser_law(F, ps["u_star"], ze, zde, ps["q_star"], th_c, th_c_d, xs["zs"])
+    u = ca.if_else(adaptive, u_ad, u_st)
+    memory = {"beta": xs["beta"] + ca.if_else(adaptive, T * beta_rate, 0),
+              "eps": ca.if_else(adaptive, xs["eps"] * math.exp(-design.n8 * T), xs["eps"]),
+              "zs": xs["zs"] + ca.if_else(adaptive, 0, T * (ze[0:2] - th_c))}
+    return u, memory
+
+
+def _lagged_rhs(f_plant, y, p, u_cmd, ua0, tau, t_rel):
+    """Plant RHS at t_rel into a substep whose motors start at ua0 and aim at u_cmd."""
+    decay = ca.if_else(tau > 0, ca.exp(-t_rel / ca.fmax(tau, 1e-300)), 0)
+    return f_plant(y, u_cmd + (ua0 - u_cmd) * decay, p)
+
+
+def _advance(f_plant, y, ua, p, u_cmd, tau, span, n_sub):
+    """Plant + lag over ``span`` (SX) with the motors commanded u_cmd: RK4, n_sub steps."""
+    h = span / n_sub
+    for _ in range(n_sub):
+        ua0 = ua
+        y = rk4_hold(lambda yy, tt: _lagged_rhs(f_plant, yy, p, u_cmd, ua0, tau, tt), y, h)
+        decay = ca.if_else(tau > 0, ca.exp(-h / ca.fmax(tau, 1e-300)), 0)
+        ua = u_cmd + (ua0 - u_cmd) * decay
+    return y, ua
+
+
+@lru_cache(maxsize=None)
+def digital_loop(model: Model, family: str, sample_period: float, *, observer: bool,
+                 split_delay: bool, command_poles: tuple = (), simplified: bool = False,
+                 design: AdaptiveDesign = AdaptiveDesign()) -> DigitalLoop:
+    """Build the digital loop; ``family`` is ``"inverse"`` (chapters 3-4) or ``"chapter5"``."""
+    k, T = model.k, sample_period
+    _, per_record = record_interval(T)
+    ref = CommandGenerator(poles=command_poles) if family == "inverse" else ReferenceModel()
+    memory = ({"w": 2, "s": 1, "t_sw": 1} if family == "inverse"
+              else {"beta": 4, "eps": 1, "zs": 2})
+    nb = 2 * (MAX_DELAY_SAMPLES + 1)
+    S = Layout(z=k, zd=k, c=ref.size, ua=2, xh=2 * k if observer else 0, **memory, buf=nb,
+               count=1, u_max=2, thd_max=2, tip_max=2, err_max=2)
+    law_params = (dict(G0=2, G1=2, G2=2, may_switch=1) if family == "inverse"
+                  else dict(k_switch=1, u_star=2))
+    PL = Layout(p_plant=12, p_inv=12, theta_star=2, F=2 * (2 * k + 2), q_star=k - 2, **law_params,
+                L=2 * k * N_OUTPUTS, C=N_OUTPUTS * 2 * k, sigma=N_OUTPUTS, steps=N_OUTPUTS,
+                u_lim=2, tau=1, sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1,
+                frac=1)
+    x, xs = S.sym("x")
+    p, ps = PL.sym("P")
+    noise = ca.SX.sym("noise", N_OUTPUTS)
+    z, zd, c = xs["z"], xs["zd"], xs["c"]
+    fd = model.casadi_function("forward_dynamics")
+    C = ca.reshape(ps["C"], N_OUTPUTS, 2 * k)
+    y = C @ ca.vertcat(z, zd) + ps["sigma"] * noise
+    y = ca.if_else(ps["steps"] > 0, ca.floor(y / ca.fmax(ps["steps"], 1e-300) + 0.5) * ps["steps"], y)
+    xe = xs["xh"] if observer else ca.vertcat(z, zd)
+    ze, zde = xe[:k], xe[k:]
+    if family == "inverse":
+        u, mem = _inverse_law_step(model, ps, xs, ze, zde, c, ref, T, simplified)
+    else:
+        u, mem = _chapter5_law_step(model, ps, xs, ze, zde, c, ref, T, design)
+    u = ca.fmin(ca.fmax(u, -ps["u_lim"]), ps["u_lim"])
+    buf = ca.vertcat(u, xs["buf"][:nb - 2])
+    Bm = ca.reshape(buf, 2, MAX_DELAY_SAMPLES + 1)
+    u_now, u_old = Bm @ ps["sel_now"], Bm @ ps["sel_old"]
+
+    ys, us = ca.SX.sym("y", 2 * k + ref.size), ca.SX.sym("u", 2)
+    f_plant = ca.Function("plant_rhs", [ys, us, p], [ca.vertcat(
+        ys[k:2 * k], fd(ys[:k], ys[k:2 * k], us, ps["p_plant"]),
+        ref.derivative(ys[2 * k:], ps["theta_star"]))])
+    n_sub = max(1, math.ceil(T / MAX_SUBSTEP - 1e-9))
+    yn, ua = ca.vertcat(z, zd, c), xs["ua"]
+    if split_delay:
+        yn, ua = _advance(f_plant, yn, ua, p, u_old, ps["tau"], ps["frac"] * T, n_sub)
+        yn, ua = _advance(f_plant, yn, ua, p, u_now, ps["tau"], (1 - ps["frac"]) * T, n_sub)
+    else:
+        yn, ua = _advance(f_plant, yn, ua, p, u_now, ps["tau"], T, n_sub)
+    z_n, zd_n, c_n = yn[:k], yn[k:2 * k], yn[2 * k:]
+    parts = [z_n, zd_n, c_n, ua]
+    if observer:
+        xo = ca.SX.sym("xo", 2 * k)
+        f_obs = ca.Function("observer_rhs", [xo, us, p], [ca.vertcat(
+            xo[k:], fd(xo[:k], xo[k:], us, ps["p_inv"]))])
+        h = T / n_sub
+        xh = xs["xh"]
+        for _ in range(n_sub):
+            xh = rk4_hold(lambda xx, _t: f_obs(xx, u, p), xh, h)
+        L = ca.reshape(ps["L"], 2 * k, N_OUTPUTS)
+        parts.append(xh + L @ (y - C @ xs["xh"]))
+    th_cn = ref.outputs(c_n, ps["theta_star"])[0]
+    tip_n = model.casadi_function("tip_deflection")(z_n, ps["p_plant"])
+    parts += [mem[name] for name in memory] + [buf, xs["count"] + 1,
+              ca.fmax(xs["u_max"], ca.fabs(ua)), ca.fmax(xs["thd_max"], ca.fabs(zd_n[0:2])),
+              ca.fmax(xs["tip_max"], ca.fabs(tip_n)),
+              ca.fmax(xs["err_max"], ca.fabs(z_n[0:2] - th_cn))]
+    step = ca.Function("digital_sample", [x, noise, p], [ca.vertcat(*parts)])
+    R = RECORDS_PER_CALL
+    X0, NZ, PP = ca.MX.sym("x", S.size), ca.MX.sym("nz", N_OUTPUTS, per_record * R), ca.MX.sym("p", PL.size)
+    fold = step.mapaccum("record_step", per_record)
+    rec_in = ca.MX.sym("xr", S.size)
+    nz_in = ca.MX.sym("nzr", N_OUTPUTS, per_record)
+    one_record = ca.Function("one_record", [rec_in, nz_in, PP],
+                             [fold(rec_in, nz_in, ca.repmat(PP, 1, per_record))[:, -1]])
+    outer = one_record.mapaccum("records", R)
+    # mapaccum splits the noise columns into R blocks of per_record samples.
+    block = compiled(ca.Function("digital_block", [X0, NZ, PP],
+                                 [outer(X0, NZ, ca.repmat(PP, 1, R))]))
+    tip = model.casadi_function("tip_deflection")(z, ps["p_plant"])
+    th_c, th_c_d, _ = ref.outputs(c, ps["theta_star"])
+    # estimation error as the reader sees it: joint angles (rad) and tip deflections (m)
+    est_err = (ca.vertcat(xs["xh"][0:2] - z[0:2],
+                          model.casadi_function("tip_deflection")(xs["xh"][:k], ps["p_plant"]) - tip)
+               if observer else ca.SX.zeros(4))
+    record = ca.Function("record", [x, p], [xs["ua"], th_c, th_c_d, tip,
+                                            physical_bound(tip, z, zd, ps["p_plant"]), est_err])
+    return DigitalLoop(S, PL, block, record, T, per_record)
+
+
+def _onehot(i: int) -> np.ndarray:
+    v = np.zeros(MAX_DELAY_SAMPLES + 1)
+    v[min(i, MAX_DELAY_SAMPLES)] = 1.0
+    return v
+
+
+def pack_params(loop: DigitalLoop, *, plant, p_inv, theta_star, stabiliser, hardware,
+                observer=None, gains=None, may_switch=True, k_switch=0) -> np.ndarray:
+    """The parameter vector of ``loop`` for one run (see :func:`digital_loop`)."""
+    k = len(stabiliser.z_star)
+    m, frac = hardware.delay_split
+    law = (dict(G0=gains[0], G1=gains[1], G2=gains[2], may_switch=float(may_switch))
+           if "G0" in loop.params.slices else dict(k_switch=float(k_switch), u_star=stabiliser.u_star))
+    C = observer.C if observer is not None else np.zeros((N_OUTPUTS, 2 * k))
+    L = observer.L if observer is not None else np.zeros((2 * k, N_OUTPUTS))
+    lim = hardware.torque_limit if hardware.torque_limit is not None else (1e300, 1e300)
+    return loop.params.pack(p_plant=plant.as_vector(), p_inv=p_inv.as_vector(),
+                            theta_star=theta_star, F=stabiliser.F, q_star=stabiliser.z_star[2:],
+                            **law, L=L, C=C, sigma=hardware.sensors.sigma,
+                            steps=hardware.sensors.steps, u_lim=lim, tau=hardware.motor_lag,
+                            sel_now=_onehot(m), sel_old=_onehot(m + 1 if frac else m), frac=frac)
+
+
+def initial_state(loop: DigitalLoop, k: int, x_hat0=None, design: AdaptiveDesign = AdaptiveDesign()):
+    """The arm at rest at z = 0, controller memory cleared; ``x_hat0`` the observer's start."""
+    S = loop.state
+    vals = {name: np.zeros(s.stop - s.start) for name, s in S.slices.items()}
+    if "t_sw" in vals:
+        vals["t_sw"][:] = -1.0
+    if "beta" in vals:
+        vals["beta"][:], vals["eps"][:] = design.beta0, design.eps0
+    if x_hat0 is not None and vals["xh"].size:
+        vals["xh"][:] = x_hat0
+    return S.pack(**vals)
+
+
+@dataclass
+class DigitalRun:
+    """Recorded states (N, nx) at times t (N,), why it ended and when."""
+
+    t: np.ndarray
+    X: np.ndarray
+    outcome: str
+    t_stop: float
+
+
+def run_digital(loop: DigitalLoop, x0: np.ndarray, P: np.ndarray, t_end: float,
+                sensors_seed: int = 0, noisy: bool = False) -> DigitalRun:
+    """Advance the digital loop from t = 0 to t_end, recording on its record grid.
+
+    The noise is drawn block by block from ``numpy.random.default_rng(sensors_seed)``
+    (standard normal; the loop scales it by each channel's sigma).
+    """
+    dt = loop.sample_period * loop.per_record
+    n_rec = int(round(t_end / dt))
+    R = RECORDS_PER_CALL
+    rng = np.random.default_rng(sensors_seed)
+    quiet = np.zeros((N_OUTPUTS, loop.per_record * R))
+    out, x, done = [np.asarray(x0, float)], np.asarray(x0, float), 0
+    while done < n_rec:
+        noise = rng.standard_normal(quiet.shape) if noisy else quiet
+        block = np.array(loop.block(x, noise, P))
+        block = block[:, :min(R, n_rec - done)]
+        bound = np.array(loop.record.map(block.shape[1])(
+            block, np.repeat(P[:, None], block.shape[1], axis=1))[4]).ravel()
+        bad = np.flatnonzero(~np.all(np.isfinite(block), axis=0) | ~(bound < 1))
+        if bad.size:
+            out.extend(block[:, :bad[0]].T)
+            return DigitalRun(dt * np.arange(len(out)), np.array(out), "unbounded",
+                              dt * (done + bad[0] + 1))
+        out.extend(block.T)
+        x, done = block[:, -1], done + block.shape[1]
+    return DigitalRun(dt * np.arange(len(out)), np.array(out), "end", dt * n_rec)
