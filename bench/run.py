@@ -329,6 +329,7 @@ def batch(ctx: Context) -> list[Figure]:
 
 import rows_more  # noqa: E402,F401  (registers its rows after the ones above)
 import sweep_rows  # noqa: E402,F401  (row 9: sweep throughput)
+import export_rows  # noqa: E402,F401  (exported C controller: us/step, stack)
 
 
 # --- driver -----------------------------------------------------------------------------
