@@ -23,14 +23,20 @@ def _cmd_cases(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from .simulate import simulate
+    from .cli_hardware import hardware_from_args
     case, plant, design = case_setup(args)
-    result = simulate(case, n=args.n, plant=plant, design_params=design, t_end=args.t_end,
-                      inversion_model=args.inversion_model, sample_rate=args.sample_rate,
-                      stabiliser_opts=(2.0, 2.0, args.stabiliser_method))
+    hardware = hardware_from_args(args, case, args.sample_rate)
+    run = dict(n=args.n, plant=plant, design_params=design, t_end=args.t_end,
+               inversion_model=args.inversion_model, sample_rate=args.sample_rate,
+               stabiliser_opts=(2.0, 2.0, args.stabiliser_method))
+    result = simulate(case, hardware=hardware, **run)
     paths = {}
     if args.out:
         from .output import write_result
         paths = write_result(result, args.out)
+        if hardware is not None and hardware.observer is not None:
+            paths.update(_observer_figures(result, simulate(case, hardware=_full_state(hardware),
+                                                            compare=False, **run), args.out))
         if result.stabiliser is not None:
             from pathlib import Path
             from .output import save_figure
@@ -51,6 +57,12 @@ def _cmd_simulate(args) -> int:
     sec = (lambda x: "-" if x is None else f"{x:.4f} s")
     print(f"  t_switch = {sec(m['t_switch'])}, t_settle = {sec(m['t_settle'])}, "
           f"wall {m['wall_s']:.2f} s")
+    if "hardware" in m:
+        print(f"  digital controller: {m['hardware']}")
+    if m.get("estimation"):
+        e = m["estimation"]
+        print(f"  estimate error max: theta {fmt_pair(e['theta_err_max_deg'])} deg, "
+              f"tip {fmt_pair(e['tip_err_max_cm'])} cm")
     if "complete" in m:
         c = m["complete"]
         print(f"  complete controller on the same case: {c['outcome']}, u_m = {fmt_pair(c['u_m'])} "
@@ -58,6 +70,25 @@ def _cmd_simulate(args) -> int:
     for kind, path in paths.items():
         print(f"  wrote {path}")
     return 0
+
+
+def _full_state(hardware):
+    """The same digital controller reading the exact state (the observer's yardstick)."""
+    from dataclasses import replace
+    from .sensors import Sensors
+    return replace(hardware, observer=None, sensors=Sensors())
+
+
+def _observer_figures(result, full_state, out) -> dict:
+    """<CASE>-observer.png (estimation error), <CASE>-vs-full-state.png (overlay)."""
+    from pathlib import Path
+    from .output import save_figure
+    from .plots import comparison_figure, estimation_figure
+    cid = result.case.id
+    return {"estimation": save_figure(estimation_figure(result), Path(out) / f"{cid}-observer.png"),
+            "full_state": save_figure(comparison_figure(result, full_state, result.hardware.observer,
+                                                        "full state"),
+                                      Path(out) / f"{cid}-vs-full-state.png")}
 
 
 def _cmd_reproduce(args) -> int:

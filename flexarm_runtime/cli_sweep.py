@@ -81,6 +81,9 @@ def _cmd_robustness(args) -> int:
     _check_n(args.n)
     _check_workers(args.workers)
     _check_t_end(args.t_end)
+    from .hardware_sweep import HARDWARE_SETTINGS
+    if any(v.partition("=")[0].strip() in HARDWARE_SETTINGS for v in args.vary or []):
+        return _hardware_robustness(args, case)
     args.samples = None
     varies, links = _sweep_inputs(args)
     if len(varies) != 1:
@@ -124,4 +127,50 @@ def _cmd_robustness(args) -> int:
         print("error: interrupted; the sweep table keeps the finished points (sweep --resume)",
               file=sys.stderr)
         return 130
+    return 0
+
+
+def _hardware_robustness(args, case) -> int:
+    """robustness over a hardware setting: simulated grid, then bisection to the limit."""
+    import os
+    from .cli_hardware import hardware_from_args
+    from .hardware import Hardware
+    from .hardware_sweep import hardware_limit
+    import numpy as np
+    if len(args.vary) != 1 or args.link:
+        raise UsageError("robustness over a hardware setting takes exactly one --vary and no --link")
+    name, _, rng = args.vary[0].partition("=")
+    name = name.strip()
+    try:
+        start, stop, count = rng.split(":")
+        values = np.linspace(float(start), float(stop), int(count))
+    except ValueError:
+        raise UsageError(f"--vary expects {name}=START:STOP:COUNT, got {args.vary[0]!r}") from None
+    args.digital = True
+    hw = hardware_from_args(args, case, 1e6) or Hardware()
+    try:
+        rep = hardware_limit(case.id, name, values, hw, n=args.n, t_end=args.t_end,
+                             refine=args.refine, workers=args.workers or (os.cpu_count() or 1))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.out:
+        from pathlib import Path
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"robustness-{case.id}-{name}.json").write_text(json.dumps(rep, indent=1))
+        rep["table"] = str(out / f"robustness-{case.id}-{name}.json")
+    if args.json:
+        print(json.dumps(rep))
+        return 0
+    lim = rep["limit"]
+    print(f"case {case.id}: {name} ({rep['unit']}) on {rep['hardware']}")
+    print(f"  largest tolerated (bounded and settled): "
+          + ("none on the grid" if lim is None else f"{lim:.4g} {rep['unit']}")
+          + (f", fails at {rep['bracket'][1]:.4g}" if rep["bracket"] else ""))
+    for r in rep["rows"]:
+        state = r["outcome"] + (f", settled {r['t_settle']:.3f} s" if r["t_settle"] is not None
+                                else (f" at {r['t_unbounded']:.3f} s" if r["t_unbounded"] else ", not settled"))
+        print(f"    {r['value']:12.4g}  {state}")
+    if rep.get("table"):
+        print(f"  wrote {rep['table']}")
     return 0

@@ -4,7 +4,8 @@ One sample period T, as a CasADi SX function of the loop state, that sample's
 sensor noise and the parameters:
 
 1. measure ``y = C x`` plus noise, quantised (:mod:`.sensors`);
-2. the laws read the estimate ``x_hat`` (observer) or the exact state;
+2. the laws read the exact state while tracking; with an observer, the stabiliser
+   reads the estimate, started at the switch (see below);
 3. the case's law (:func:`_inverse_law_step` for chapters 3-4 with the N_s
    switch, :func:`_chapter5_law_step` for the adaptive law then u* - F dx)
    gives the torque u[k] and updates its memory (servo integral by the
@@ -55,26 +56,35 @@ class DigitalLoop:
     per_record: int
 
 
-def _inverse_law_step(model, ps, xs, ze, zde, c, cmd, T, simplified):
-    """Chapters 3-4: torque and memory update (w, s, t_sw) from the estimate."""
+def _switch_state(ps, xs, z, zd, family, T):
+    """(stabiliser on at the previous sample, on at this one, memory of the switch).
+
+    The switch reads the joint encoders and rates (theta, theta'), never the estimate.
+    """
+    if family == "inverse":
+        before = xs["s"] > 0.5
+        inside = switch_box(z, zd, ps["theta_star"]) <= 0
+        s_new = ca.if_else(before, 1, ca.if_else(inside, ps["may_switch"], 0))
+        t_sw = ca.if_else(ca.logic_and(ca.logic_not(before), s_new > 0.5), xs["count"] * T, xs["t_sw"])
+        return before, s_new > 0.5, {"s": s_new, "t_sw": t_sw}
+    return xs["count"] > ps["k_switch"], xs["count"] >= ps["k_switch"], {}
+
+
+def _inverse_law_step(model, ps, xs, ze, zde, c, cmd, T, simplified, on):
+    """Chapters 3-4: torque and servo-integral update from the estimate."""
     th_c, th_c_d, th_c_dd = cmd.outputs(c, ps["theta_star"])
-    inside = switch_box(ze, zde, ps["theta_star"]) <= 0
-    s_new = ca.if_else(xs["s"] > 0.5, 1, ca.if_else(inside, ps["may_switch"], 0))
-    t_now = xs["count"] * T
-    t_sw = ca.if_else(ca.logic_and(xs["s"] < 0.5, s_new > 0.5), t_now, xs["t_sw"])
     F = ca.reshape(ps["F"], 2, 2 * model.k + 2)
-    v = s_new * inverse_stabiliser_term(F, ze, zde, ps["q_star"], th_c, th_c_d, xs["w"])
+    v = ca.if_else(on, inverse_stabiliser_term(F, ze, zde, ps["q_star"], th_c, th_c_d, xs["w"]), 0)
     u = inverse_law(model.casadi_function("inversion_terms"), ze, zde, ps["p_inv"], th_c,
                     th_c_d, th_c_dd, xs["w"], ps["G0"], ps["G1"], ps["G2"], v=v,
                     simplified=simplified)
-    memory = {"w": xs["w"] + T * (ze[0:2] - th_c), "s": s_new, "t_sw": t_sw}
-    return u, memory
+    return u, {"w": xs["w"] + T * (ze[0:2] - th_c)}
 
 
-def _chapter5_law_step(model, ps, xs, ze, zde, c, ref, T, design: AdaptiveDesign):
+def _chapter5_law_step(model, ps, xs, ze, zde, c, ref, T, design: AdaptiveDesign, on):
     """Chapter 5: adaptive law before sample ``k_switch``, then u* - F dx with its integral zs."""
     th_c, th_c_d, _ = ref.outputs(c, ps["theta_star"])
-    adaptive = xs["count"] < ps["k_switch"]
+    adaptive = ca.logic_not(on)
     u_ad, beta_rate = adaptive_law(design, ze[0:2] - th_c, zde[0:2] - th_c_d, xs["beta"], xs["eps"])
     F = ca.reshape(ps["F"], 2, 2 * model.k + 2)
     u_st = plant_stabiliser_law(F, ps["u_star"], ze, zde, ps["q_star"], th_c, th_c_d, xs["zs"])
@@ -110,16 +120,16 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
     k, T = model.k, sample_period
     _, per_record = record_interval(T)
     ref = CommandGenerator(poles=command_poles) if family == "inverse" else ReferenceModel()
-    memory = ({"w": 2, "s": 1, "t_sw": 1} if family == "inverse"
-              else {"beta": 4, "eps": 1, "zs": 2})
+    memory_layout = ({"w": 2, "s": 1, "t_sw": 1} if family == "inverse"
+                     else {"beta": 4, "eps": 1, "zs": 2})
     nb = 2 * (MAX_DELAY_SAMPLES + 1)
-    S = Layout(z=k, zd=k, c=ref.size, ua=2, xh=2 * k if observer else 0, **memory, buf=nb,
+    S = Layout(z=k, zd=k, c=ref.size, ua=2, xh=2 * k if observer else 0, ob=1 if observer else 0, **memory_layout, buf=nb,
                count=1, u_max=2, thd_max=2, tip_max=2, err_max=2)
     law_params = (dict(G0=2, G1=2, G2=2, may_switch=1) if family == "inverse"
                   else dict(k_switch=1, u_star=2))
     PL = Layout(p_plant=12, p_inv=12, theta_star=2, F=2 * (2 * k + 2), q_star=k - 2, **law_params,
                 L=2 * k * N_OUTPUTS, C=N_OUTPUTS * 2 * k, sigma=N_OUTPUTS, steps=N_OUTPUTS,
-                u_lim=2, tau=1, sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1,
+                u_lim=2, tau=1, obs_box=1, sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1,
                 frac=1)
     x, xs = S.sym("x")
     p, ps = PL.sym("P")
@@ -129,12 +139,26 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
     C = ca.reshape(ps["C"], N_OUTPUTS, 2 * k)
     y = C @ ca.vertcat(z, zd) + ps["sigma"] * noise
     y = ca.if_else(ps["steps"] > 0, ca.floor(y / ca.fmax(ps["steps"], 1e-300) + 0.5) * ps["steps"], y)
-    xe = xs["xh"] if observer else ca.vertcat(z, zd)
+    before, on, mem = _switch_state(ps, xs, z, zd, family, T)
+    x_exact = ca.vertcat(z, zd)
+    if observer:
+        # A constant gain designed at z* is unstable along the large motion (docs/REPORT.md):
+        # the estimate starts once both joints are within obs_box of theta*, from the
+        # encoders, the static deflection q* and rest, and the stabiliser reads it; the
+        # tracking law before the switch reads the exact state.
+        near = ca.mmax(ca.fabs(z[0:2] - ps["theta_star"])) <= ps["obs_box"]
+        ob_new = ca.if_else(ca.logic_or(xs["ob"] > 0.5, near), 1, 0)
+        x_init = ca.vertcat(y[0:2], ps["q_star"], ca.SX.zeros(k))
+        xh_use = ca.if_else(xs["ob"] > 0.5, xs["xh"], x_init)
+        xe = ca.if_else(on, xh_use, x_exact)
+    else:
+        xe = x_exact
     ze, zde = xe[:k], xe[k:]
     if family == "inverse":
-        u, mem = _inverse_law_step(model, ps, xs, ze, zde, c, ref, T, simplified)
+        u, law_mem = _inverse_law_step(model, ps, xs, ze, zde, c, ref, T, simplified, on)
     else:
-        u, mem = _chapter5_law_step(model, ps, xs, ze, zde, c, ref, T, design)
+        u, law_mem = _chapter5_law_step(model, ps, xs, ze, zde, c, ref, T, design, on)
+    mem = {**mem, **law_mem}
     u = ca.fmin(ca.fmax(u, -ps["u_lim"]), ps["u_lim"])
     buf = ca.vertcat(u, xs["buf"][:nb - 2])
     Bm = ca.reshape(buf, 2, MAX_DELAY_SAMPLES + 1)
@@ -158,14 +182,15 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
         f_obs = ca.Function("observer_rhs", [xo, us, p], [ca.vertcat(
             xo[k:], fd(xo[:k], xo[k:], us, ps["p_inv"]))])
         h = T / n_sub
-        xh = xs["xh"]
+        xh = xh_use
         for _ in range(n_sub):
             xh = rk4_hold(lambda xx, _t: f_obs(xx, u, p), xh, h)
         L = ca.reshape(ps["L"], 2 * k, N_OUTPUTS)
-        parts.append(xh + L @ (y - C @ xs["xh"]))
+        parts.append(ca.if_else(ob_new > 0.5, xh + L @ (y - C @ xh_use), x_init))
+        parts.append(ob_new)
     th_cn = ref.outputs(c_n, ps["theta_star"])[0]
     tip_n = model.casadi_function("tip_deflection")(z_n, ps["p_plant"])
-    parts += [mem[name] for name in memory] + [buf, xs["count"] + 1,
+    parts += [mem[name] for name in memory_layout] + [buf, xs["count"] + 1,
               ca.fmax(xs["u_max"], ca.fabs(ua)), ca.fmax(xs["thd_max"], ca.fabs(zd_n[0:2])),
               ca.fmax(xs["tip_max"], ca.fabs(tip_n)),
               ca.fmax(xs["err_max"], ca.fabs(z_n[0:2] - th_cn))]
@@ -184,9 +209,11 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
     tip = model.casadi_function("tip_deflection")(z, ps["p_plant"])
     th_c, th_c_d, _ = ref.outputs(c, ps["theta_star"])
     # estimation error as the reader sees it: joint angles (rad) and tip deflections (m)
-    est_err = (ca.vertcat(xs["xh"][0:2] - z[0:2],
-                          model.casadi_function("tip_deflection")(xs["xh"][:k], ps["p_plant"]) - tip)
-               if observer else ca.SX.zeros(4))
+    # (zero before the estimate starts)
+    est_err = (ca.if_else(xs["ob"] > 0.5, ca.vertcat(
+        xs["xh"][0:2] - z[0:2],
+        model.casadi_function("tip_deflection")(xs["xh"][:k], ps["p_plant"]) - tip), 0)
+        if observer else ca.SX.zeros(4))
     record = ca.Function("record", [x, p], [xs["ua"], th_c, th_c_d, tip,
                                             physical_bound(tip, z, zd, ps["p_plant"]), est_err])
     return DigitalLoop(S, PL, block, record, T, per_record)
@@ -212,6 +239,7 @@ def pack_params(loop: DigitalLoop, *, plant, p_inv, theta_star, stabiliser, hard
                             theta_star=theta_star, F=stabiliser.F, q_star=stabiliser.z_star[2:],
                             **law, L=L, C=C, sigma=hardware.sensors.sigma,
                             steps=hardware.sensors.steps, u_lim=lim, tau=hardware.motor_lag,
+                            obs_box=np.radians(hardware.observer_start_deg),
                             sel_now=_onehot(m), sel_old=_onehot(m + 1 if frac else m), frac=frac)
 
 

@@ -21,8 +21,9 @@ __all__ = ["Hardware", "MAX_DELAY_SAMPLES", "DEFAULT_CONTROL_RATE", "record_inte
 
 #: Longest delay, in sample periods, the delay line holds.
 MAX_DELAY_SAMPLES = 64
-#: Default rate of a digital controller, Hz (chapters 3-4; chapter 5's adaptive law needs ~1 MHz).
-DEFAULT_CONTROL_RATE = 2000.0
+#: Default rate of a digital controller, Hz: the held inverse law needs >= 50 kHz on this arm
+#: (docs/REPORT.md); chapter 5's adaptive law needs ~1 MHz (simulate.DEFAULT_SAMPLE_RATE).
+DEFAULT_CONTROL_RATE = 100_000.0
 #: Trajectories are recorded on this grid (s) when the sample period is shorter.
 RECORD_GRID = 1e-3
 
@@ -60,6 +61,9 @@ class Hardware:
     observer_poles : tuple of complex, optional
         Luenberger: continuous-time error poles (2k), default
         :func:`~flexarm_runtime.observer.default_observer_poles`.
+    observer_start_deg : float
+        The estimate starts once both joints are this close to theta*, deg (its gain,
+        designed at z*, does not hold along the whole motion).
     """
 
     sample_rate: float = DEFAULT_CONTROL_RATE
@@ -69,6 +73,7 @@ class Hardware:
     observer: str | None = None
     sensors: Sensors = field(default_factory=Sensors)
     observer_poles: tuple | None = None
+    observer_start_deg: float = 20.0
 
     def __post_init__(self):
         if not (np.isfinite(self.sample_rate) and self.sample_rate > 0):

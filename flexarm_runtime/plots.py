@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["case_figure", "comparison_figure", "pole_map"]
+__all__ = ["case_figure", "comparison_figure", "pole_map", "estimation_figure"]
 
 
 def _mark(ax, result):
@@ -86,5 +86,26 @@ def pole_map(open_poles, closed_poles, title: str = "poles"):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def estimation_figure(result):
+    """The observer's error: theta_hat - theta (deg) and tip_hat - tip (cm) against time."""
+    e, t = result.estimation_error, result.trajectory.t
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for i, c in enumerate(("C0", "C1")):
+        axes[0].plot(t, np.degrees(e[:, i]), color=c, lw=0.8, label=f"joint {i + 1}")
+        axes[1].plot(t, 100 * e[:, 2 + i], color=c, lw=0.8, label=f"link {i + 1}")
+    for ax, lab in zip(axes, ("angle estimate error (deg)", "tip estimate error (cm)")):
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        _mark(ax, result)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("t (s)")
+    hw = result.hardware
+    fig.suptitle(f"case {result.case.id}: {hw.observer} observer at {hw.sample_rate:g} Hz, "
+                 f"sensor noise {hw.sensors.noise_theta:g} rad, {hw.sensors.noise_strain:g} 1/m",
+                 fontsize=10)
     fig.tight_layout()
     return fig

@@ -1,0 +1,114 @@
+"""Sensors and observers: gains against independent formulas, convergence, noise, quantisation."""
+from __future__ import annotations
+
+import casadi as ca
+import mpmath
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from derive.modes import modal_constants
+from flexarm_runtime import ArmParams
+from flexarm_runtime.hardware import Hardware
+from flexarm_runtime.model import load_model
+from flexarm_runtime.observer import default_observer_poles, design_observer, plant_linearisation
+from flexarm_runtime.sensors import Sensors, measure, output_matrix
+from flexarm_runtime.simulate import THETA_STAR, simulate
+
+T = 1e-4
+
+
+@pytest.fixture(scope="module")
+def setup():
+    model = load_model(2)
+    p = ArmParams.nominal()
+    z_star, _ = model.equilibrium(THETA_STAR, p)
+    return model, p, z_star
+
+
+def test_luenberger_places_the_error_poles(setup):
+    model, p, z_star = setup
+    d = design_observer("luenberger", model, p, z_star, T)
+    A, _ = plant_linearisation(model, z_star, p)
+    want = np.exp(default_observer_poles(A) * T)
+    got = np.linalg.eigvals(d.Ad - d.L @ d.C)
+    for w in want:
+        assert np.min(np.abs(got - w)) < 1e-8
+    assert np.max(np.abs(got)) < 1
+
+
+def test_kalman_gain_solves_the_discrete_riccati_equation(setup):
+    model, p, z_star = setup
+    sensors = Sensors(noise_theta=1e-4, noise_strain=1e-3)
+    d = design_observer("kalman", model, p, z_star, T, sensors, torque_sigma=2.0, state_sigma=1e-5)
+    n = d.Ad.shape[0]
+    G = np.hstack([d.Bd, np.eye(n)])
+    Q = G @ np.diag([4.0, 4.0] + [1e-10] * n) @ G.T
+    R = np.diag([1e-8, 1e-8, 1e-6, 1e-6])
+    P = solve_discrete_are(d.Ad.T, d.C.T, Q, R)
+    L = d.Ad @ P @ d.C.T @ np.linalg.inv(d.C @ P @ d.C.T + R)     # predictor form
+    assert np.allclose(d.L, L, rtol=1e-6, atol=1e-9 * np.max(np.abs(L)))
+    assert np.max(np.abs(d.error_poles)) < 1
+
+
+def test_strain_rows_are_the_root_curvature_of_the_modes(setup):
+    """C's strain rows against w''(0) by finite differences of the derivation's mode shapes."""
+    model, p, _ = setup
+    C = output_matrix(model, p)
+    mc = modal_constants(2)
+    h = 1e-4
+    with mpmath.workdps(30):
+        for j, (b, s) in enumerate(zip(mc.roots, mc.sigma)):
+            phi = lambda x: (mpmath.cosh(b * x) - mpmath.cos(b * x)  # noqa: E731
+                             - s * (mpmath.sinh(b * x) - mpmath.sin(b * x)))
+            norm = mpmath.sqrt(mpmath.quad(lambda x: phi(x) ** 2, [0, 1]))
+            # one-sided second difference at the clamped root (phi(0) = phi'(0) = 0)
+            d2 = float((2 * phi(0) - 5 * phi(h) + 4 * phi(2 * h) - phi(3 * h)) / h**2 / norm)
+            assert C[2, 2 + j] * p.L1**2 == pytest.approx(d2, rel=1e-6)
+            assert C[3, 4 + j] * p.L2**2 == pytest.approx(d2, rel=1e-6)
+    assert C[0, 0] == C[1, 1] == 1.0 and np.count_nonzero(C) == 6
+
+
+def test_quantisation_rounds_each_channel_to_its_step():
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("m", [x], [measure(np.eye(2), x, np.zeros(2), np.zeros(2), np.array([0.1, 0.0]))])
+    y = np.array(f([0.26, 0.26])).ravel()
+    assert y[0] == pytest.approx(0.3) and y[1] == 0.26
+
+
+def test_the_constant_gain_holds_at_z_star_but_not_along_the_motion(setup):
+    """The finding of docs/REPORT.md, from independent linearisations (no loop code):
+
+    eig(Ad(z) - L C) with L designed at z* is inside the unit circle at z* and outside it
+    at (45, 30) deg, for both designs -- why the estimate starts only near theta*.
+    """
+    from flexarm_runtime.observer import discretise
+    model, p, z_star = setup
+    z_mid, _ = model.equilibrium(np.radians([45.0, 30.0]), p)
+    for kind in ("luenberger", "kalman"):
+        d = design_observer(kind, model, p, z_star, T)
+        rho = []
+        for z in (z_star, z_mid):
+            Ad, _ = discretise(*plant_linearisation(model, z, p), T)
+            rho.append(np.max(np.abs(np.linalg.eigvals(Ad - d.L @ d.C))))
+        assert rho[0] < 1 < rho[1], (kind, rho)
+
+
+def test_tracking_phase_reads_the_exact_state_even_with_an_observer():
+    hw = Hardware(sample_rate=20_000.0)
+    full = simulate("3A", t_end=0.5, hardware=hw)
+    obs = simulate("3A", t_end=0.5, hardware=Hardware(sample_rate=20_000.0, observer="luenberger",
+                                                    sensors=Sensors(noise_theta=1e-3)))
+    assert np.array_equal(obs.trajectory.z, full.trajectory.z)
+    assert np.all(obs.estimation_error == 0)          # not started: 0.5 s is far from theta*
+
+
+def test_noise_is_seeded_and_reaches_the_estimate():
+    def run(seed, sigma=1e-5):
+        hw = Hardware(sample_rate=20_000.0, observer="kalman", observer_start_deg=360.0,
+                      sensors=Sensors(noise_theta=sigma, noise_strain=10 * sigma, seed=seed))
+        return simulate("3A", t_end=0.05, hardware=hw).estimation_error
+    a, b, c, quiet = run(1), run(1), run(2), run(1, 0.0)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert 0 < np.max(np.abs(a[:, :2] - quiet[:, :2])) < 1e-4   # the filter averages 1e-5 rad noise
