@@ -142,10 +142,10 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
     before, on, mem = _switch_state(ps, xs, z, zd, family, T)
     x_exact = ca.vertcat(z, zd)
     if observer:
-        # A constant gain designed at z* is unstable along the large motion (docs/REPORT.md):
-        # the estimate starts once both joints are within obs_box of theta*, from the
-        # encoders, the static deflection q* and rest, and the stabiliser reads it; the
-        # tracking law before the switch reads the exact state.
+        # The estimate starts once both joints are within obs_box of theta* (default: at
+        # t = 0) from the encoders, the static deflection q* and rest; the stabiliser reads
+        # it, the tracking law before the switch reads the exact state.  (With slow rigid
+        # error poles a z*-designed gain is unstable 2 deg from theta*: docs/REPORT.md.)
         near = ca.mmax(ca.fabs(z[0:2] - ps["theta_star"])) <= ps["obs_box"]
         ob_new = ca.if_else(ca.logic_or(xs["ob"] > 0.5, near), 1, 0)
         x_init = ca.vertcat(y[0:2], ps["q_star"], ca.SX.zeros(k))

@@ -62,8 +62,8 @@ class Hardware:
         Luenberger: continuous-time error poles (2k), default
         :func:`~flexarm_runtime.observer.default_observer_poles`.
     observer_start_deg : float
-        The estimate starts once both joints are this close to theta*, deg (its gain,
-        designed at z*, does not hold along the whole motion).
+        The estimate starts once both joints are this close to theta*, deg (default
+        360: from t = 0; the default poles keep the z*-designed gain stable along the motion).
     """
 
     sample_rate: float = DEFAULT_CONTROL_RATE
@@ -73,7 +73,7 @@ class Hardware:
     observer: str | None = None
     sensors: Sensors = field(default_factory=Sensors)
     observer_poles: tuple | None = None
-    observer_start_deg: float = 20.0
+    observer_start_deg: float = 360.0
 
     def __post_init__(self):
         if not (np.isfinite(self.sample_rate) and self.sample_rate > 0):

@@ -67,7 +67,7 @@ def discretise(A, B, T: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:n, :n], E[:n, n:]
 
 
-def default_observer_poles(A: np.ndarray, zeta: float = 0.7, omega_min: float = 20.0) -> np.ndarray:
+def default_observer_poles(A: np.ndarray, zeta: float = 0.7, omega_min: float = 300.0) -> np.ndarray:
     """One continuous pole per plant eigenvalue lambda: magnitude max(|lambda|, w_min), damping zeta.
 
     Slow (rigid, gravity) eigenvalues get ``omega_min`` rad/s, spread by 5 % per

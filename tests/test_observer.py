@@ -76,31 +76,42 @@ def test_quantisation_rounds_each_channel_to_its_step():
     assert y[0] == pytest.approx(0.3) and y[1] == 0.26
 
 
-def test_the_constant_gain_holds_at_z_star_but_not_along_the_motion(setup):
-    """The finding of docs/REPORT.md, from independent linearisations (no loop code):
+def test_default_gain_holds_along_the_motion_but_slow_rigid_poles_do_not(setup):
+    """Independent linearisations (no loop code): eig(Ad(z) - L C) with L designed at z*.
 
-    eig(Ad(z) - L C) with L designed at z* is inside the unit circle at z* and outside it
-    at (45, 30) deg, for both designs -- why the estimate starts only near theta*.
+    With the default poles (slow ones at 300 rad/s) the error decays at every arm
+    configuration of the motion; with the rigid error poles at 20 rad/s it grows already
+    a few degrees from theta* (docs/REPORT.md).
     """
     from flexarm_runtime.observer import discretise
     model, p, z_star = setup
-    z_mid, _ = model.equilibrium(np.radians([45.0, 30.0]), p)
-    for kind in ("luenberger", "kalman"):
-        d = design_observer(kind, model, p, z_star, T)
-        rho = []
-        for z in (z_star, z_mid):
-            Ad, _ = discretise(*plant_linearisation(model, z, p), T)
-            rho.append(np.max(np.abs(np.linalg.eigvals(Ad - d.L @ d.C))))
-        assert rho[0] < 1 < rho[1], (kind, rho)
+    A0, _ = plant_linearisation(model, z_star, p)
+
+    def rate(L, C, theta_deg):
+        z, _ = model.equilibrium(np.radians(theta_deg), p)
+        Ad, _ = discretise(*plant_linearisation(model, z, p), T)
+        return np.log(np.max(np.abs(np.linalg.eigvals(Ad - L @ C)))) / T
+
+    good = design_observer("luenberger", model, p, z_star, T)
+    for th in ((90, 60), (45, 30), (0, 0), (90, 0)):
+        assert rate(good.L, good.C, th) < -100
+    slow = design_observer("luenberger", model, p, z_star, T,
+                           poles=default_observer_poles(A0, omega_min=20.0))
+    assert rate(slow.L, slow.C, (90, 60)) == pytest.approx(-14.0, rel=1e-6)
+    assert rate(slow.L, slow.C, (85, 55)) > 0
 
 
-def test_tracking_phase_reads_the_exact_state_even_with_an_observer():
+def test_tracking_phase_reads_the_exact_state_and_the_estimate_converges():
     hw = Hardware(sample_rate=20_000.0)
     full = simulate("3A", t_end=0.5, hardware=hw)
-    obs = simulate("3A", t_end=0.5, hardware=Hardware(sample_rate=20_000.0, observer="luenberger",
-                                                    sensors=Sensors(noise_theta=1e-3)))
+    obs = simulate("3A", t_end=0.5, hardware=Hardware(sample_rate=20_000.0, observer="luenberger"))
     assert np.array_equal(obs.trajectory.z, full.trajectory.z)
-    assert np.all(obs.estimation_error == 0)          # not started: 0.5 s is far from theta*
+    # the estimate starts at t = 0 from (theta, q*, 0, 0); the truth starts at q = 0
+    tip_err = np.abs(obs.estimation_error[:, 2:])
+    assert np.all(tip_err[0] == 0)                   # the first record precedes the start
+    start = np.max(tip_err[1:5])
+    assert start > 5e-3                              # static tip deflections are 3.1 and 0.7 cm
+    assert np.max(tip_err[-50:]) < 1e-2 * start
 
 
 def test_noise_is_seeded_and_reaches_the_estimate():
