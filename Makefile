@@ -15,6 +15,7 @@ $(VENV)/.installed: pyproject.toml
 	@echo "installing flexarm and its dependencies into $(VENV) (log: $(VENV)/install.log)"
 	@$(PY) -m pip install --upgrade pip > $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; exit 1; }
 	@$(PY) -m pip install -e ".[test]" >> $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; exit 1; }
+	@$(PY) -m pip install -e ".[fe]" >> $(VENV)/install.log 2>&1 || echo "exudyn did not install: the Exudyn checks will be skipped"
 	@touch $@
 
 setup: $(VENV)/.installed

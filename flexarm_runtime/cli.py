@@ -14,6 +14,9 @@ from .cli_args import UsageError, _Parser
 from .cli_model import _cmd_derive, _cmd_frequencies, _cmd_params, _cmd_linearize, _cmd_validate
 from .cli_runs import _cmd_cases, _cmd_simulate, _cmd_reproduce, _cmd_animate
 from .cli_sweep import _cmd_sweep, _cmd_robustness
+from .cli_hardware import add_hardware_options
+from . import cli_export
+from . import cli_exudyn
 
 
 def _add_case_options(p):
@@ -95,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default=None,
                    help="write CSV, JSON, PNG and <CASE>-poles.png (stabiliser poles) into this folder")
     s.add_argument("--json", action="store_true", help="print one JSON object")
+    add_hardware_options(s)
     s.set_defaults(func=_cmd_simulate)
     r = sub.add_parser("reproduce", help="run every case, ours beside the thesis",
                        description="Run every thesis case and print the comparison table "
@@ -171,14 +175,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "chapter 5), the interval where it is negative, and beside it the "
                         "sweep's simulated outcome on the same grid. Writes robustness-<CASE>.csv, "
                         "the sweep table and a plot.",
-                        epilog="example:\n  flexarm robustness 3E --vary m_p=0.5:12:47 --link "
-                        "J_p=m_p/4 --out out/robust",
+                        epilog="examples:\n  flexarm robustness 3E --vary m_p=0.5:12:47 --link "
+                        "J_p=m_p/4 --out out/robust\n  flexarm robustness 3B --vary delay=0:2e-5:5 "
+                        "--control-rate 1e5   (hardware settings: delay, motor_lag, control_rate, "
+                        "noise_theta, noise_strain; simulated, with the largest tolerated value)",
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_sweep_options(ro, samples=False)
     ro.add_argument("--out", default=None, help="folder for tables and plot "
                     "(default out/robustness-<CASE>)")
     ro.add_argument("--no-simulate", action="store_true",
                     help="linear verdicts only, no simulated sweep")
+    ro.add_argument("--refine", type=int, default=5,
+                    help="hardware settings: bisection steps past the grid (default 5)")
+    add_hardware_options(ro)
     ro.set_defaults(func=_cmd_robustness)
     va = sub.add_parser("validate", help="assumed-mode frequencies beside a finite-element model",
                         description="Locked-joint natural frequencies at theta = (90, 60) deg, "
@@ -191,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     va.add_argument("--elements", type=int, default=80, help="elements per link (default 80)")
     va.add_argument("--json", action="store_true", help="print one JSON list of rows")
     va.set_defaults(func=_cmd_validate)
+    cli_export.register(sub)
+    cli_exudyn.register(sub)
     return ap
 
 
