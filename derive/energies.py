@@ -12,6 +12,11 @@ link 1 and the motor's velocity rotated by -gamma for link 2, with
 gamma = theta2 + w1'(L1) the angle of link 2's frame relative to link 1's.
 Integrating |v|^2 rho over the link gives the kinetic energy in terms of the
 modal integrals, without expanding any integral symbolically.
+
+``c`` below is either one :class:`~derive.modes.ModalConstants` (both links use
+the same modes: the clamped-free basis) or a pair ``(c_link1, c_link2)`` (the
+loaded basis: each link its own tip-loaded modes).  The modal Gram and
+stiffness matrices enter as full matrices, so non-orthogonal bases work.
 """
 from __future__ import annotations
 
@@ -22,7 +27,8 @@ import sympy as sp
 from . import PARAM_NAMES
 from .modes import ModalConstants
 
-__all__ = ["ArmSymbols", "arm_symbols", "kinetic_energy", "potential_energy", "tip_kinematics"]
+__all__ = ["ArmSymbols", "arm_symbols", "kinetic_energy", "link_constants", "potential_energy",
+           "tip_kinematics"]
 
 
 @dataclass(frozen=True)
@@ -81,10 +87,16 @@ def _dot(u: sp.Matrix, v: sp.Matrix):
     return (u.T * v)[0, 0]
 
 
+def link_constants(c, i: int) -> ModalConstants:
+    """The modal constants of link i (1 or 2): ``c`` itself, or ``c[i - 1]`` for a pair."""
+    return c[i - 1] if isinstance(c, (tuple, list)) else c
+
+
 class _Link:
     """Modal description of one link: its coordinates and scaled integrals."""
 
     def __init__(self, s: ArmSymbols, c: ModalConstants, i: int):
+        c = link_constants(c, i)
         self.L, self.rho, self.EI = s.p(f"L{i}"), s.p(f"rho{i}"), s.p(f"EI{i}")
         self.q, self.qd = s.link_q(i), s.link_qd(i)
         self.mean, self.moment = _vec(c.mean), _vec(c.first_moment)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import sympy as sp
 
 from .energies import arm_symbols, kinetic_energy, potential_energy, tip_kinematics
+from .basis import BasisSpec, DEFAULT_BASIS, basis_spec
 from .modes import modal_constants
 
 __all__ = ["ArmEquations"]
@@ -20,7 +21,11 @@ class ArmEquations:
     Parameters
     ----------
     n : int
-        Assumed clamped-free modes per link, ``n >= 1``.
+        Assumed modes per link, ``n >= 1``.
+    basis : BasisSpec, optional
+        Mode-shape basis (:mod:`derive.basis`); default the clamped-free modes of
+        MODEL.md, the same for both links.  A ``"loaded"`` spec gives each link the
+        modes of a cantilever carrying its tip body.
 
     Attributes (after :meth:`form_equations`)
     ------------------------------------------
@@ -33,12 +38,16 @@ class ArmEquations:
 
     _TERMS = ("mass_matrix", "h", "grad_V", "hess_V", "tip_deflection")
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, basis: BasisSpec | None = None):
         if int(n) != n or n < 1:
             raise ValueError(f"n must be an integer >= 1, got {n!r}")
         self.n = int(n)
+        self.basis = basis or basis_spec(DEFAULT_BASIS)
         self.symbols = arm_symbols(self.n)
-        self.constants = modal_constants(self.n)
+        if self.basis.name == DEFAULT_BASIS:
+            self.constants = modal_constants(self.n)
+        else:
+            self.constants = tuple(modal_constants(self.n, *self.basis.ratios(i)) for i in (1, 2))
         self._terms: dict | None = None
 
     @property

@@ -1,6 +1,7 @@
-"""The compiled arm model: ``load_model(n)`` and the :class:`Model` it returns.
+"""The compiled arm model: ``load_model(n, basis=...)`` and the :class:`Model` it returns.
 
-``load_model`` checks the generated code under ``generated/n<N>/`` against its
+``load_model`` checks the generated code under ``generated/n<N>/`` (or
+``generated/n<N>-loaded/`` for the load-aware basis) against its
 manifest and against the current derivation sources before anything is
 compiled or loaded; a mismatch raises :class:`StaleModelError` saying what to
 run.  Numeric calls go straight to the compiled C (see :mod:`.compiled`); the
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from derive.basis import BASES, DEFAULT_BASIS, BasisSpec, basis_spec, basis_suffix
 from derive.fingerprint import DERIVE_DIR, GENERATED_DIR, derivation_hash, file_hash, model_dir
 
 from .build import compile_library
@@ -34,10 +36,10 @@ class StaleModelError(RuntimeError):
 
 
 @contextmanager
-def _shared_lock(root: Path, n: int):
+def _shared_lock(root: Path, n: int, basis: str = DEFAULT_BASIS):
     """Hold derive's lock shared while reading, so a concurrent derive's swap is not seen half-done."""
     try:
-        fh = open(root / f".n{n}.lock", "a")
+        fh = open(root / f".n{n}{basis_suffix(basis)}.lock", "a")
     except OSError:  # read-only checkout: nobody can be deriving into it
         yield
         return
@@ -49,10 +51,30 @@ def _shared_lock(root: Path, n: int):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _check(n: int, root: Path) -> tuple[dict, Path, str]:
-    """Verify the generated files for n; return (manifest, C path, serialised functions)."""
-    remake = f"run `make derive N={n}` (or `flexarm derive --n {n}`)"
-    folder = model_dir(n, root)
+def _expected_basis(basis: str) -> BasisSpec:
+    """The basis spec load_model expects: the loaded basis is lumped at the nominal arm."""
+    return basis_spec(basis, ArmParams.nominal().as_dict() if basis != DEFAULT_BASIS else None)
+
+
+def _basis_problem(manifest: dict, expected: BasisSpec) -> str | None:
+    """Why the manifest's basis is not ``expected`` (None if it is)."""
+    entry = manifest.get("basis")
+    found = DEFAULT_BASIS if entry is None else entry.get("name")
+    if found != expected.name:
+        return f"basis mismatch: the code is for basis {found!r}, {expected.name!r} was asked for"
+    if entry is not None and BasisSpec.from_manifest(entry) != expected:
+        return ("basis loads differ from the nominal arm's lumped tip loads "
+                f"({entry['links']} vs {expected.manifest_entry()['links']})")
+    return None
+
+
+def _check(n: int, root: Path, basis: str = DEFAULT_BASIS) -> tuple[dict, Path, str]:
+    """Verify the generated files for n and basis; return (manifest, C path, serialised functions)."""
+    extra = "" if basis == DEFAULT_BASIS else f" BASIS={basis}"
+    remake = (f"run `make derive N={n}{extra}` (or `flexarm derive --n {n}"
+              + ("" if basis == DEFAULT_BASIS else f" --basis {basis}") + "`)")
+    expected = _expected_basis(basis)
+    folder = model_dir(n, root, basis)
     manifest_path = folder / "manifest.json"
     if not manifest_path.exists():
         raise StaleModelError(f"no generated model for n={n} in {folder}: {remake}")
@@ -68,7 +90,10 @@ def _check(n: int, root: Path) -> tuple[dict, Path, str]:
         missing = [f for f in _REQUIRED if f not in manifest["functions"]]
         if missing:
             problems.append(f"functions missing: {', '.join(missing)}")
-        if manifest["derivation_sha256"] != derivation_hash(n):
+        mismatch = _basis_problem(manifest, expected)
+        if mismatch:
+            problems.append(mismatch)
+        if manifest["derivation_sha256"] != derivation_hash(n, expected):
             problems.append("derive/ sources changed since this code was generated")
         if not c_path.exists() or file_hash(c_path) != manifest["c_sha256"]:
             problems.append(f"{c_path.name} does not match its manifest hash")
@@ -78,7 +103,8 @@ def _check(n: int, root: Path) -> tuple[dict, Path, str]:
     except (KeyError, TypeError, ValueError) as exc:
         raise StaleModelError(f"unreadable manifest {manifest_path} ({exc}): {remake}") from None
     if problems:
-        raise StaleModelError(f"generated model n={n} refused ({'; '.join(problems)}): {remake}")
+        raise StaleModelError(f"generated model n={n} basis={basis} refused "
+                              f"({'; '.join(problems)}): {remake}")
     return manifest, c_path, serial_path.read_text()
 
 
@@ -107,12 +133,15 @@ class Model:
     def __init__(self, manifest: dict, library: CompiledLibrary, serialised: str):
         self.n = int(manifest["n"])
         self.k = 2 + 2 * self.n
+        #: Mode-shape basis of the derivation: "clamped-free" or "loaded".
+        self.basis = manifest.get("basis", {}).get("name", DEFAULT_BASIS)
         self.manifest = manifest
         self._lib = library
         self._serialised = serialised
 
     def __repr__(self):
-        return f"<flexarm Model n={self.n} k={self.k} library={self._lib.path.name}>"
+        return (f"<flexarm Model n={self.n} k={self.k} basis={self.basis} "
+                f"library={self._lib.path.name}>")
 
     @property
     def library_path(self) -> Path:
@@ -209,9 +238,9 @@ class Model:
 _CACHE: dict = {}
 
 
-def _stamp(n: int, root: Path) -> tuple:
+def _stamp(n: int, root: Path, basis: str = DEFAULT_BASIS) -> tuple:
     """(size, mtime_ns) of every file the check reads: generated files and derive/ sources."""
-    folder = model_dir(n, root)
+    folder = model_dir(n, root, basis)
     paths = [folder / "manifest.json", folder / "functions.json",
              *sorted(folder.glob("*.c")), *sorted(DERIVE_DIR.glob("*.py"))]
     out = []
@@ -224,28 +253,42 @@ def _stamp(n: int, root: Path) -> tuple:
     return tuple(out)
 
 
-def load_model(n: int = 2, root: Path | None = None) -> Model:
-    """Load the compiled model with ``n`` modes per link from ``generated/n<N>``.
+def load_model(n: int = 2, root: Path | None = None, basis: str = DEFAULT_BASIS) -> Model:
+    """Load the compiled model with ``n`` modes per link from ``generated/n<N>[-<basis>]``.
+
+    Parameters
+    ----------
+    n : int
+        Modes per link.
+    root : Path, optional
+        Root of the generated folders (default the repository's ``generated/``).
+    basis : {"clamped-free", "loaded"}
+        Mode-shape basis (:mod:`derive.basis`): the thesis's clamped-free modes
+        (default, ``generated/n<N>``) or the tip-loaded modes lumped at the
+        nominal arm (``generated/n<N>-loaded``).
 
     Compiles the generated C on first use (cached by content hash under
-    ``~/.cache/flexarm``).  Raises ValueError for a bad n and
-    :class:`StaleModelError` for missing or non-matching generated code.
+    ``~/.cache/flexarm``).  Raises ValueError for a bad n or basis and
+    :class:`StaleModelError` for missing or non-matching generated code
+    (including code made for another basis or other tip loads).
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be an integer >= 1 (modes per link), got {n!r}")
+    if basis not in BASES:
+        raise ValueError(f"basis must be one of {', '.join(BASES)}, got {basis!r}")
     n = int(n)
     root = Path(root or GENERATED_DIR)
-    key = (str(root.resolve()), n)
+    key = (str(root.resolve()), n, basis)
     # Every call re-verifies, but hashing (~3 ms) only happens when a file the check
     # reads changed size or mtime since the last verification.
-    stamp = _stamp(n, root)
+    stamp = _stamp(n, root, basis)
     cached = _CACHE.get(key)
     if cached is None or cached[0] != stamp:
-        with _shared_lock(root, n):
-            manifest, c_path, serialised = _check(n, root)
+        with _shared_lock(root, n, basis):
+            manifest, c_path, serialised = _check(n, root, basis)
             so = compile_library(c_path, manifest["c_sha256"], manifest["library"])
             model = cached[1] if cached is not None and \
                 cached[1].manifest["c_sha256"] == manifest["c_sha256"] else \
                 Model(manifest, CompiledLibrary(so, manifest["functions"]), serialised)
-            _CACHE[key] = (_stamp(n, root), model)
+            _CACHE[key] = (_stamp(n, root, basis), model)
     return _CACHE[key][1]
