@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 N      ?= 2
+BASIS  ?= clamped-free
 QUICK  ?= 0
 OUT    ?= out
 
@@ -23,9 +24,9 @@ setup: $(VENV)/.installed
 run: setup
 	$(VENV)/bin/flexarm simulate 3B --out $(OUT)
 
-## regenerate generated/n$(N) from the SymPy derivation
+## regenerate generated/n$(N) (BASIS=loaded: generated/n$(N)-loaded) from the SymPy derivation
 derive: setup
-	$(VENV)/bin/flexarm derive --n $(N)
+	$(VENV)/bin/flexarm derive --n $(N) --basis $(BASIS)
 
 test: setup
 	$(PY) -m pytest -q

@@ -63,14 +63,21 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("derive", help="derive the model for N modes and write generated/nN",
                        description="Derive the equations of motion with SymPy for N modes per "
                        "link and write the C code to generated/nN (what `make derive N=N` runs).",
-                       epilog="example: flexarm derive --n 3")
+                       epilog="examples:\n  flexarm derive --n 3\n  flexarm derive --n 2 --basis loaded",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     d.add_argument("--n", type=int, required=True, help="modes per link")
+    d.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
+                   help="mode-shapes: clamped-free (default, generated/nN) or loaded (tip-loaded "
+                   "cantilever modes lumped at the nominal arm, generated/nN-loaded)")
     d.set_defaults(func=_cmd_derive)
     f = sub.add_parser("frequencies", help="equilibrium and locked-joint frequencies at theta*",
                        description="Static equilibrium of the nominal arm at theta* = (90, 60) deg, "
                        "holding torque and locked-joint elastic frequencies.",
                        epilog="example: flexarm frequencies --n 2 --json")
     f.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    f.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
+                   help="mode-shape basis: clamped-free (default, the thesis's) or loaded "
+                   "(tip-loaded modes; `flexarm derive --n N --basis loaded` first)")
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.set_defaults(func=_cmd_frequencies)
     c = sub.add_parser("cases", help="list the thesis cases by id",
@@ -92,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="adaptive controller's zero-order-hold rate, Hz (chapter 5; default 1e6)")
     s.add_argument("--stabiliser-method", choices=["place", "lqr"], default="place",
                    help="chapter 5 stabiliser: pole shift -|Re|-2 (default) or the LQR fallback")
+    s.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
+                   help="mode-shape basis: clamped-free (default, the thesis's) or loaded "
+                   "(tip-loaded modes; `flexarm derive --n N --basis loaded` first)")
     s.add_argument("--out", default=None,
                    help="write CSV, JSON, PNG and <CASE>-poles.png (stabiliser poles) into this folder")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -126,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--kind", choices=["inverse", "plant"], default="inverse",
                     help="inverse (3.23, default) or plant (5.22)")
     li.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    li.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
+                    help="mode-shape basis: clamped-free (default, the thesis's) or loaded "
+                    "(tip-loaded modes; `flexarm derive --n N --basis loaded` first)")
     li.add_argument("--params", metavar="FILE.toml", default=None,
                     help="arm parameters from a file (default nominal)")
     li.add_argument("--closed-loop", action="store_true",
@@ -181,14 +194,25 @@ def build_parser() -> argparse.ArgumentParser:
                     help="linear verdicts only, no simulated sweep")
     ro.set_defaults(func=_cmd_robustness)
     va = sub.add_parser("validate", help="assumed-mode frequencies beside a finite-element model",
-                        description="Locked-joint natural frequencies at theta = (90, 60) deg, "
-                        "gravity off: the assumed-mode model for n = 1 .. N-MAX beside a planar "
-                        "Euler-Bernoulli frame finite-element model of the same arm (motor and "
-                        "payload as nodal masses and inertias), with relative errors. Models for "
-                        "n other than 2 are derived into a temporary folder (about 10 s each).",
-                        epilog="example: flexarm validate --n-max 4")
+                        description="Locked-joint natural frequencies at theta = (90, 60) deg: "
+                        "the assumed-mode model for n = 1 .. N-MAX (or one --n) and each basis "
+                        "beside a planar Euler-Bernoulli frame finite-element model of the same "
+                        "arm (motor and payload as nodal masses and inertias), with relative "
+                        "errors; writes a plot of the error against n. Gravity off by default; "
+                        "--gravity on adds its geometric stiffness. Models not committed are "
+                        "derived once into the cache (n = 6: about 10-20 s each).",
+                        epilog="examples:\n  flexarm validate --n-max 4\n"
+                        "  flexarm validate --n 2 --basis loaded --gravity on",
+                        formatter_class=argparse.RawDescriptionHelpFormatter)
+    va.add_argument("--n", type=int, default=None, help="one n only (default: 1 .. N-MAX)")
     va.add_argument("--n-max", type=int, default=6, help="largest n (default 6)")
+    va.add_argument("--basis", choices=["clamped-free", "loaded", "both"], default="both",
+                    help="mode-shape basis (default both)")
+    va.add_argument("--gravity", choices=["on", "off"], default="off",
+                    help="gravity's geometric stiffness in both models (default off)")
     va.add_argument("--elements", type=int, default=80, help="elements per link (default 80)")
+    va.add_argument("--out", metavar="FILE.png", default="out/validate_basis.png",
+                    help="error-against-n plot (default out/validate_basis.png)")
     va.add_argument("--json", action="store_true", help="print one JSON list of rows")
     va.set_defaults(func=_cmd_validate)
     return ap

@@ -16,24 +16,24 @@ def _cmd_derive(args) -> int:
     from derive.codegen import derive_model
     import time
     t0 = time.perf_counter()
-    path = derive_model(args.n)
-    print(f"derived n={args.n} into {path} in {time.perf_counter() - t0:.1f} s")
+    path = derive_model(args.n, basis=args.basis)
+    print(f"derived n={args.n} ({args.basis}) into {path} in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
 def _cmd_frequencies(args) -> int:
     from . import ArmParams, load_model
-    model = load_model(args.n)
+    model = load_model(args.n, basis=args.basis)
     p = ArmParams.nominal()
     z_star, u_star = model.equilibrium(np.radians([90.0, 60.0]), p)
     freqs = model.locked_frequencies(z_star, p)
-    out = {"n": args.n, "theta_star_deg": [90.0, 60.0], "u_star": u_star.tolist(),
+    out = {"n": args.n, "basis": args.basis, "theta_star_deg": [90.0, 60.0], "u_star": u_star.tolist(),
            "tip_deflection_cm": (100 * model.tip_deflection(z_star, p)).tolist(),
            "locked_frequencies_rad_s": freqs.tolist()}
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"n = {args.n}: equilibrium at theta* = (90, 60) deg, nominal arm")
+        print(f"n = {args.n} ({args.basis} modes): equilibrium at theta* = (90, 60) deg, nominal arm")
         print(f"  holding torque u* = ({u_star[0]:.2f}, {u_star[1]:.2f}) N m")
         print("  static tip deflection = (%.3f, %.3f) cm" % tuple(out["tip_deflection_cm"]))
         print("  locked-joint elastic frequencies: " + ", ".join(f"{w:.1f}" for w in freqs) + " rad/s")
@@ -60,7 +60,7 @@ def _cmd_linearize(args) -> int:
     from .params import ArmParams
     _check_n(args.n)
     p = _load_param_file(args.params, "--params") or ArmParams.nominal()
-    model = load_model(args.n)
+    model = load_model(args.n, basis=args.basis)
     rep = linear_report(model, args.kind, p, closed_loop=args.closed_loop)
     if args.json:
         print(json.dumps(rep))
@@ -87,14 +87,23 @@ def _cmd_linearize(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from .fem import format_table, validation_table
+    from .validate import format_table, plot_errors, validation_table
     if args.n_max < 1:
         raise UsageError(f"--n-max must be >= 1, got {args.n_max}")
+    if args.n is not None:
+        _check_n(args.n)
     if args.elements < 4:
         raise UsageError(f"--elements must be >= 4 per link, got {args.elements}")
-    rows = validation_table(ns=range(1, args.n_max + 1), elements=args.elements)
+    if not str(args.out).endswith(".png"):
+        raise UsageError(f"--out must be a .png file, got {args.out!r}")
+    ns = [args.n] if args.n is not None else range(1, args.n_max + 1)
+    bases = ("clamped-free", "loaded") if args.basis == "both" else (args.basis,)
+    rows = [r for b in bases for r in validation_table(ns=ns, elements=args.elements,
+                                                        gravity=args.gravity == "on", basis=b)]
+    path = plot_errors(rows, args.out)
     if args.json:
         print(json.dumps(rows))
     else:
         print(format_table(rows), end="")
+        print(f"wrote {path}")
     return 0

@@ -26,7 +26,7 @@ def _cmd_simulate(args) -> int:
     case, plant, design = case_setup(args)
     result = simulate(case, n=args.n, plant=plant, design_params=design, t_end=args.t_end,
                       inversion_model=args.inversion_model, sample_rate=args.sample_rate,
-                      stabiliser_opts=(2.0, 2.0, args.stabiliser_method))
+                      stabiliser_opts=(2.0, 2.0, args.stabiliser_method), basis=args.basis)
     paths = {}
     if args.out:
         from .output import write_result
@@ -44,7 +44,8 @@ def _cmd_simulate(args) -> int:
         print(json.dumps(summary))
         return 0
     m = summary
-    print(f"case {case.id} ({case.title}), n = {args.n}: {m['outcome']}"
+    basis = "" if args.basis == "clamped-free" else f", {args.basis} basis"
+    print(f"case {case.id} ({case.title}), n = {args.n}{basis}: {m['outcome']}"
           + (f" at t = {m['t_unbounded']} s" if m["outcome"] != "ok" else ""))
     print(f"  thd_m = {fmt_pair(m['thd_m'])} deg/s, u_m = {fmt_pair(m['u_m'])} N m, "
           f"ue_m = {fmt_pair(m['ue_m'])} cm, the_m = {fmt_pair(m['the_m'])} deg")

@@ -1,4 +1,4 @@
-"""Finite-element reference for the locked-joint arm (issue 8, first part).
+"""Finite-element reference for the locked-joint arm (issue 8).
 
 A planar Euler-Bernoulli frame model of the arm of MODEL.md with both joints
 LOCKED at ``theta = (theta1, theta2)``:
@@ -19,9 +19,17 @@ LOCKED at ``theta = (theta1, theta2)``:
   node (a rigid joint at relative angle theta2: only the element direction
   turns); the motor ``m_h, J_h`` and the payload ``m_p, J_p`` are nodal
   masses and rotary inertias at joint 2 and at link 2's tip;
-- **gravity is off** (g = 0, no geometric stiffness): the comparison is with
-  the assumed-mode model evaluated with ``p.replace(g=0.0)``, whose static
-  equilibrium is then q* = 0, i.e. ``z = (theta1, theta2, 0, ...)``.
+- gravity is selectable: off (``gravity=False``, the default) or on, as the
+  geometric stiffness of the loaded static state: with the joints locked at
+  theta, each element carries the axial force of the gravity load outboard of
+  its midpoint, ``N = g M_out cos(angle)`` (tension > 0; M_out the line and
+  nodal masses beyond the midpoint), and adds the frame element's geometric
+  stiffness ``N / (30 Le) [[36, 3Le, -36, 3Le], ...]`` in its transverse DOF.
+  The prestress is computed on the undeformed geometry (the static deflections
+  are a few cm on metres and are not fed back).  The axial part ``N / Le`` of
+  the geometric stiffness is irrelevant here: the elements are inextensible.
+  The assumed-mode comparison (:mod:`.validate`) uses g = 0 and q* = 0, or
+  the full gravity Hessian at the static equilibrium z*.
 
 Frequencies are ``sqrt(eig(K, M))`` in rad/s, computed with scipy.linalg.eigh
 as the inverse problem ``M x = mu K x`` (mu = 1/omega^2) so that the lowest
@@ -29,7 +37,6 @@ modes are accurate to round-off despite the stiff element matrices.
 """
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,8 +44,8 @@ from scipy.linalg import eigh, null_space
 
 from .params import ArmParams
 
-__all__ = ["FrameFE", "element_matrices", "frame_chain", "arm_fe", "cantilever_fe",
-           "fe_frequencies", "assumed_mode_frequencies", "validation_table", "format_table"]
+__all__ = ["FrameFE", "element_matrices", "geometric_stiffness", "frame_chain", "arm_fe",
+           "cantilever_fe", "fe_frequencies"]
 
 DEFAULT_AXIAL_FACTOR = None  # None: inextensible elements (exact constraint)
 
@@ -72,6 +79,29 @@ def element_matrices(length: float, rho: float, EI: float, EA: float,
     T[:3, :3] = R
     T[3:, 3:] = R
     return T.T @ k @ T, T.T @ m @ T
+
+
+def geometric_stiffness(length: float, axial_force: float, angle: float) -> np.ndarray:
+    """Global (6, 6) geometric stiffness of one frame element under axial force N (tension > 0).
+
+    Consistent (Hermite-cubic) form in the transverse DOF ``(v1, r1, v2, r2)``:
+    ``N / (30 Le) [[36, 3Le, -36, 3Le], [3Le, 4Le^2, -3Le, -Le^2], [-36, -3Le, 36, -3Le],
+    [3Le, -Le^2, -3Le, 4Le^2]]``; ``angle`` as in :func:`element_matrices`.
+    """
+    Le, N = float(length), float(axial_force)
+    kg = np.zeros((6, 6))
+    bd = [1, 2, 4, 5]
+    kg[np.ix_(bd, bd)] = N / (30.0 * Le) * np.array([
+        [36.0, 3 * Le, -36.0, 3 * Le],
+        [3 * Le, 4 * Le**2, -3 * Le, -Le**2],
+        [-36.0, -3 * Le, 36.0, -3 * Le],
+        [3 * Le, -Le**2, -3 * Le, 4 * Le**2]])
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    T = np.zeros((6, 6))
+    T[:3, :3] = R
+    T[3:, 3:] = R
+    return T.T @ kg @ T
 
 
 @dataclass(frozen=True)
@@ -110,7 +140,7 @@ class FrameFE:
         return self.modes(count)[0]
 
 
-def frame_chain(links, bodies=None, clamp_start: bool = True) -> FrameFE:
+def frame_chain(links, bodies=None, clamp_start: bool = True, g: float = 0.0) -> FrameFE:
     """Assemble a chain of straight links joined rigidly end to start.
 
     ``links``: sequence of ``(length, rho, EI, EA, angle, elements)``, the angle
@@ -118,6 +148,9 @@ def frame_chain(links, bodies=None, clamp_start: bool = True) -> FrameFE:
     (exact constraint, no axial stiffness).  Consecutive links share their end node.
     ``bodies``: ``{node_index: (mass, rotary_inertia)}`` nodal bodies; node
     indices count from 0 at the chain start; ``-1`` means the last node.
+    ``g``: gravity along +X (m/s^2); if > 0, every element gets the geometric
+    stiffness of the axial force its outboard weight puts in it (clamped start,
+    free end: the weight of everything beyond the element's midpoint).
     """
     ne_total = sum(int(l[5]) for l in links)
     nn = ne_total + 1
@@ -125,7 +158,7 @@ def frame_chain(links, bodies=None, clamp_start: bool = True) -> FrameFE:
     M = np.zeros((3 * nn, 3 * nn))
     nodes = np.zeros((nn, 2))
     node, pos = 0, np.zeros(2)
-    rows = []
+    rows, elements = [], []  # elements: (node, Le, rho, angle)
     for length, rho, EI, EA, angle, ne in links:
         ne = int(ne)
         if ne < 1:
@@ -142,14 +175,25 @@ def frame_chain(links, bodies=None, clamp_start: bool = True) -> FrameFE:
             idx = np.arange(3 * node, 3 * node + 6)
             K[np.ix_(idx, idx)] += ke
             M[np.ix_(idx, idx)] += me
+            elements.append((node, Le, rho, angle))
             pos = pos + step
             node += 1
             nodes[node] = pos
+    nodal = np.zeros(nn)
     for i, (mass, inertia) in (bodies or {}).items():
         i = i % nn
+        nodal[i] += mass
         M[3 * i, 3 * i] += mass
         M[3 * i + 1, 3 * i + 1] += mass
         M[3 * i + 2, 3 * i + 2] += inertia
+    if g:
+        if not clamp_start:
+            raise ValueError("gravity's geometric stiffness needs a clamped chain start")
+        line = np.array([rho * Le for _, Le, rho, _ in elements])
+        for e, (i, Le, rho, angle) in enumerate(elements):
+            outboard = line[e] / 2 + line[e + 1:].sum() + nodal[i + 1:].sum()
+            idx = np.arange(3 * i, 3 * i + 6)
+            K[np.ix_(idx, idx)] += geometric_stiffness(Le, g * outboard * np.cos(angle), angle)
     clamped = (0, 1, 2) if clamp_start else ()
     return FrameFE(K, M, nodes, clamped, np.array(rows) if rows else None)
 
@@ -159,99 +203,32 @@ def _ea(EI: float, L: float, axial_factor):
 
 
 def arm_fe(theta, p: ArmParams, elements: int = 80,
-           axial_factor=DEFAULT_AXIAL_FACTOR) -> FrameFE:
+           axial_factor=DEFAULT_AXIAL_FACTOR, gravity: bool = False) -> FrameFE:
     """FE model of the arm locked at ``theta = (theta1, theta2)`` rad, ``elements`` per link.
 
-    Gravity is not modelled (g in ``p`` is ignored: no geometric stiffness).
+    ``gravity=False`` ignores ``p.g``; ``True`` adds the geometric stiffness of
+    the static axial forces from ``p.g`` (module docstring).
     """
     th1, th2 = (float(t) for t in theta)
     links = [(p.L1, p.rho1, p.EI1, _ea(p.EI1, p.L1, axial_factor), th1, elements),
              (p.L2, p.rho2, p.EI2, _ea(p.EI2, p.L2, axial_factor), th1 + th2, elements)]
     bodies = {int(elements): (p.m_h, p.J_h), 2 * int(elements): (p.m_p, p.J_p)}
-    return frame_chain(links, bodies)
+    return frame_chain(links, bodies, g=p.g if gravity else 0.0)
 
 
 def cantilever_fe(L: float, rho: float, EI: float, elements: int = 80, tip_mass: float = 0.0,
                   tip_inertia: float = 0.0, angle: float = 0.0,
-                  axial_factor=DEFAULT_AXIAL_FACTOR) -> FrameFE:
-    """A single clamped-free link (same element code), optionally with a tip body."""
+                  axial_factor=DEFAULT_AXIAL_FACTOR, g: float = 0.0) -> FrameFE:
+    """A single clamped-free link (same element code), optionally with a tip body and gravity
+    ``g`` along +X (``angle`` = 0: hanging, pi: standing)."""
     links = [(L, rho, EI, _ea(EI, L, axial_factor), angle, elements)]
-    return frame_chain(links, {int(elements): (tip_mass, tip_inertia)})
+    return frame_chain(links, {int(elements): (tip_mass, tip_inertia)}, g=g)
 
 
 def fe_frequencies(theta, p: ArmParams, elements: int = 80, count: int | None = None,
-                   axial_factor=DEFAULT_AXIAL_FACTOR) -> np.ndarray:
-    """Locked-joint FE natural frequencies of the arm at ``theta`` (rad), rad/s, g = 0."""
-    return arm_fe(theta, p, elements, axial_factor).frequencies(count)
+                   axial_factor=DEFAULT_AXIAL_FACTOR, gravity: bool = False) -> np.ndarray:
+    """Locked-joint FE natural frequencies of the arm at ``theta`` (rad), rad/s ascending.
 
-
-def assumed_mode_frequencies(model, theta, p: ArmParams) -> np.ndarray:
-    """Assumed-mode locked-joint frequencies at ``theta`` (rad) with g = 0 (q* = 0), rad/s (2n,)."""
-    z = np.zeros(model.k)
-    z[:2] = np.asarray(theta, dtype=float)
-    return model.locked_frequencies(z, p.replace(g=0.0))
-
-
-def _model_for(n: int, tmp_root: str):
-    """The compiled model for n: the committed/default one if current, else derived into tmp_root."""
-    from .model import StaleModelError, load_model
-    try:
-        return load_model(n)
-    except StaleModelError:
-        from derive.codegen import derive_model
-        derive_model(n, root=tmp_root)
-        return load_model(n, root=tmp_root)
-
-
-def validation_table(ns=range(1, 7), theta_deg=(90, 60), elements: int = 80,
-                     gravity: bool = False, p: ArmParams | None = None,
-                     modes: int = 4, models: dict | None = None) -> list[dict]:
-    """Assumed-mode vs FE locked-joint frequencies at ``theta_deg`` for each n in ``ns``.
-
-    Returns one row per n: ``{"n", "theta_deg", "elements", "am": [...], "fe": [...],
-    "rel_error": [...]}`` for the first ``min(modes, 2n)`` modes, frequencies in
-    rad/s, ``rel_error = am / fe - 1``.  Gravity is off (g = 0) in both models;
-    ``gravity=True`` (geometric stiffness) is not implemented yet.  ``models``
-    may map n to already loaded models; the others are loaded, or derived into a
-    temporary folder (n = 6: ~15 s).
+    ``gravity`` selects the geometric stiffness of ``p.g`` (default off: g = 0).
     """
-    if gravity:
-        raise NotImplementedError("FE reference with gravity (geometric stiffness) is not "
-                                  "implemented; use gravity=False (g = 0 in both models)")
-    p = p or ArmParams.nominal()
-    theta = np.radians(np.asarray(theta_deg, dtype=float))
-    fe = fe_frequencies(theta, p, elements, count=modes)
-    rows = []
-    with tempfile.TemporaryDirectory(prefix="flexarm-fem-") as tmp:
-        for n in ns:
-            n = int(n)
-            model = (models or {}).get(n) or _model_for(n, tmp)
-            am = assumed_mode_frequencies(model, theta, p)[:modes]
-            k = am.size
-            rows.append({"n": n, "theta_deg": tuple(float(t) for t in theta_deg),
-                         "elements": int(elements), "am": am.tolist(), "fe": fe[:k].tolist(),
-                         "rel_error": (am / fe[:k] - 1.0).tolist()})
-    return rows
-
-
-def format_table(rows: list[dict]) -> str:
-    """Markdown table of :func:`validation_table` rows: AM frequency (rad/s) and error per mode."""
-    if not rows:
-        return ""
-    m = max(len(r["am"]) for r in rows)
-    fe = max((r["fe"] for r in rows), key=len)
-    head = "| n | " + " | ".join(f"ω{j + 1} AM (rad/s) | err{j + 1}" for j in range(m)) + " |"
-    sep = "|---|" + "---:|---:|" * m
-    lines = [f"Locked joints at θ = {rows[0]['theta_deg']} deg, g = 0; FE reference: "
-             f"{rows[0]['elements']} frame elements per link.", "", head, sep]
-    lines.append("| FE | " + " | ".join(f"{fe[j]:.4f} | —" if j < len(fe) else " | "
-                                        for j in range(m)) + " |")
-    for r in rows:
-        cells = []
-        for j in range(m):
-            if j < len(r["am"]):
-                cells.append(f"{r['am'][j]:.4f} | {100 * r['rel_error'][j]:+.2f} %")
-            else:
-                cells.append("— | —")
-        lines.append(f"| {r['n']} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return arm_fe(theta, p, elements, axial_factor, gravity).frequencies(count)

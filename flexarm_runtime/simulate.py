@@ -50,6 +50,7 @@ class SimulationResult:
     wall_s: float
     sample_rate: float | None = None
     complete: "SimulationResult | None" = None
+    basis: str = "clamped-free"
 
     def summary(self) -> dict:
         """The INTERFACE.md JSON object of this run."""
@@ -58,6 +59,8 @@ class SimulationResult:
             out["controller"] = self.case.controller
         if self.inversion_model != "plant":
             out["inversion_model"] = self.inversion_model
+        if self.basis != "clamped-free":
+            out["basis"] = self.basis
         if self.sample_rate is not None:
             out["sample_rate_hz"] = self.sample_rate
         if self.stabiliser is not None and self.stabiliser.method != "place":
@@ -183,7 +186,8 @@ def _run_chapter5(model, case, plant, design, t_end, sample_rate, stabiliser_opt
 def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
              design_params: ArmParams | None = None, inversion_model: str = "plant",
              t_end: float | None = None, sample_rate: float = DEFAULT_SAMPLE_RATE,
-             stabiliser_opts: tuple = (2.0, 2.0, "place"), compare: bool = True) -> SimulationResult:
+             stabiliser_opts: tuple = (2.0, 2.0, "place"), compare: bool = True,
+             basis: str = "clamped-free") -> SimulationResult:
     """Simulate a case of the thesis.
 
     Parameters
@@ -202,6 +206,11 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
         Adaptive controller's zero-order-hold rate, Hz (chapter 5).
     stabiliser_opts : (shift_rigid, shift_elastic, method)
         Chapter 5 stabiliser design.
+    compare : bool
+        Also run the case's comparison controller, if it names one.
+    basis : {"clamped-free", "loaded"}
+        Mode-shape basis of the model (``load_model(n, basis=...)``); plant,
+        inversion and stabiliser all use it.
     """
     case = get_case(case) if isinstance(case, str) else case
     if inversion_model not in INVERSION_MODELS:
@@ -213,7 +222,7 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
         raise ValueError(f"sample_rate must be a positive frequency in Hz, got {sample_rate}")
     design = design_params or ArmParams.nominal()
     plant = plant or design.replace(**case.plant)
-    model = load_model(n)
+    model = load_model(n, basis=basis)
     t0 = time.perf_counter()
     if case.chapter in (3, 4):
         p_inv = plant if inversion_model == "plant" else design
@@ -226,8 +235,10 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
     metrics = compute_metrics(traj, THETA_STAR, model.tip_deflection(z_plant, plant))
     result = SimulationResult(case=case, n=n, plant=plant, design_params=design,
                               inversion_model=inversion_model, stabiliser=d, trajectory=traj,
-                              metrics=metrics, wall_s=time.perf_counter() - t0, sample_rate=rate)
+                              metrics=metrics, wall_s=time.perf_counter() - t0, sample_rate=rate,
+                              basis=basis)
     if compare and case.compare_with:
         result.complete = simulate(case.with_controller(case.compare_with), n, plant, design,
-                                   inversion_model, t_end, sample_rate, stabiliser_opts, False)
+                                   inversion_model, t_end, sample_rate, stabiliser_opts, False,
+                                   basis)
     return result
