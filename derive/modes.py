@@ -204,32 +204,50 @@ def modal_constants(n: int, mass_ratio=0, inertia_ratio=0) -> ModalConstants:
         )
 
 
+def _gauss_nodes(intervals: int = 8, degree: int = 40) -> tuple[list, list]:
+    """Composite Gauss-Legendre nodes and weights on [0, 1] at :data:`DIGITS` digits."""
+    X, W = mpmath.gauss_quadrature(degree, "legendre")   # on [-1, 1]
+    h = mpmath.mpf(1) / intervals
+    xs = [h * (i + (x + 1) / 2) for i in range(intervals) for x in X]
+    ws = [h * w / 2 for _ in range(intervals) for w in W]
+    return xs, ws
+
+
 def _loaded_constants(n: int, mass_ratio, inertia_ratio) -> ModalConstants:
-    """Tip-loaded modes: sigma from the better-conditioned tip row, full G and S by quadrature."""
+    """Tip-loaded modes: sigma from the better-conditioned tip row, full G and S by quadrature.
+
+    The integrands are entire functions (b <= ~25 for n <= 8), so a composite
+    Gauss-Legendre rule (8 x 40 nodes) integrates them to the working precision;
+    every shape is evaluated once at the nodes and the integrals are weighted sums.
+    """
     roots = loaded_roots(n, mass_ratio, inertia_ratio)
     with mpmath.workdps(DIGITS):
         mu, iota = mpmath.mpf(mass_ratio), mpmath.mpf(inertia_ratio)
+        xs, ws = _gauss_nodes()
 
-        def quad(fun):
-            return mpmath.quad(fun, mpmath.linspace(0, 1, 9))
+        def integral(values):
+            return mpmath.fsum(w * v for w, v in zip(ws, values))
 
-        sigmas, shapes = [], []
+        sigmas, shapes, phis, dd = [], [], [], []
         for b in roots:
             r1, r2 = _tip_rows(b, mu, iota)
             row = r1 if abs(r1[1]) >= abs(r2[1]) else r2
             sigma = row[0] / row[1]
             phi, _, _ = _shape(b, sigma, 1)
-            norm = mpmath.sqrt(quad(lambda x: phi(x) ** 2))
+            norm = mpmath.sqrt(integral([phi(x) ** 2 for x in xs]))
             sigmas.append(sigma)
-            shapes.append(_shape(b, sigma, 1 / norm))
-        gram = tuple(tuple(quad(lambda x: shapes[j][0](x) * shapes[k][0](x))
+            shape = _shape(b, sigma, 1 / norm)
+            shapes.append(shape)
+            phis.append([shape[0](x) for x in xs])
+            dd.append([shape[2](x) for x in xs])
+        gram = tuple(tuple(integral([a * c for a, c in zip(phis[j], phis[k])])
                            for k in range(n)) for j in range(n))
-        stiff = tuple(tuple(quad(lambda x: shapes[j][2](x) * shapes[k][2](x))
+        stiff = tuple(tuple(integral([a * c for a, c in zip(dd[j], dd[k])])
                             for k in range(n)) for j in range(n))
         return ModalConstants(
             n=n, roots=roots, sigma=tuple(sigmas),
-            mean=tuple(quad(s[0]) for s in shapes),
-            first_moment=tuple(quad(lambda x, s=s: x * s[0](x)) for s in shapes),
+            mean=tuple(integral(v) for v in phis),
+            first_moment=tuple(integral([x * f for x, f in zip(xs, v)]) for v in phis),
             gram=gram,
             tip_value=tuple(s[0](1) for s in shapes),
             tip_slope=tuple(s[1](1) for s in shapes),

@@ -5,8 +5,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from flexarm_runtime.fem import (arm_fe, assumed_mode_frequencies, cantilever_fe, fe_frequencies,
-                                 format_table, validation_table)
+from scipy.linalg import eigh, null_space
+
+from flexarm_runtime.fem import arm_fe, cantilever_fe, fe_frequencies
+from flexarm_runtime.validate import assumed_mode_frequencies, format_table, validation_table
 
 THETA = np.radians([90.0, 60.0])
 
@@ -17,10 +19,35 @@ def _cantilever_roots(count):
                      for j in range(count)])
 
 
-def test_fe_converges_with_element_count(nominal):
-    w40 = fe_frequencies(THETA, nominal, elements=40, count=4)
-    w80 = fe_frequencies(THETA, nominal, elements=80, count=4)
+@pytest.mark.parametrize("gravity", [False, True])
+def test_fe_converges_with_element_count(nominal, gravity):
+    w40 = fe_frequencies(THETA, nominal, elements=40, count=4, gravity=gravity)
+    w80 = fe_frequencies(THETA, nominal, elements=80, count=4, gravity=gravity)
     np.testing.assert_allclose(w40, w80, rtol=1e-4)
+
+
+def test_geometric_stiffness_gives_the_cantilever_buckling_load():
+    # standing cantilever (axis along -X, against gravity), weightless, tip mass 1 kg:
+    # the critical g of the tip load is pi^2 EI / (4 L^2) (Euler, clamped-free)
+    L, EI = 1.0, 1.0
+    bare = cantilever_fe(L, 1e-9, EI, 40, tip_mass=1.0, angle=np.pi)
+    loaded = cantilever_fe(L, 1e-9, EI, 40, tip_mass=1.0, angle=np.pi, g=1.0)
+    f = bare.free
+    T = null_space(bare.constraints[:, f])
+    K = T.T @ bare.K[np.ix_(f, f)] @ T
+    Kg = T.T @ (loaded.K - bare.K)[np.ix_(f, f)] @ T
+    g_critical = 1.0 / eigh(-Kg, K, eigvals_only=True).max()
+    assert g_critical == pytest.approx(np.pi**2 * EI / (4 * L**2), rel=1e-6)
+
+
+def test_gravity_stiffens_a_hanging_link_and_softens_a_standing_one():
+    args = dict(L=0.8, rho=1.2, EI=530.0, elements=40, tip_mass=4.0, tip_inertia=1.0)
+    w0 = cantilever_fe(**args).frequencies(2)
+    hanging = cantilever_fe(**args, angle=0.0, g=9.81).frequencies(2)
+    standing = cantilever_fe(**args, angle=np.pi, g=9.81).frequencies(2)
+    sideways = cantilever_fe(**args, angle=np.pi / 2, g=9.81).frequencies(2)
+    assert np.all(hanging > w0) and np.all(standing < w0)
+    np.testing.assert_allclose(sideways, w0, rtol=1e-9)  # no axial force when horizontal
 
 
 def test_bare_cantilever_matches_beta_squared():
@@ -89,20 +116,26 @@ def test_validation_table_rows_and_markdown(derived_models, nominal):
         assert min(r["rel_error"]) > 0
     text = format_table(rows)
     assert text.count("\n| ") == 4 and "| FE |" in text and "err4" in text
-    with pytest.raises(NotImplementedError):
-        validation_table(ns=(2,), gravity=True)
+    on = validation_table(ns=(2,), elements=40, models=derived_models, gravity=True)[0]
+    assert on["gravity"] is True and on["fe"][0] < rows[1]["fe"][0]  # gravity softens mode 1 here
 
 
-def test_validate_command_prints_the_table_and_rejects_bad_input():
+def test_validate_command_prints_the_table_and_rejects_bad_input(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
     flexarm = str(Path(sys.executable).with_name("flexarm"))
-    ok = subprocess.run([flexarm, "validate", "--n-max", "2", "--json"], capture_output=True,
-                        text=True, timeout=300)
+    png = tmp_path / "validate.png"
+    ok = subprocess.run([flexarm, "validate", "--n-max", "2", "--json", "--out", str(png)],
+                        capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0, ok.stderr
     rows = __import__("json").loads(ok.stdout)
-    assert [r["n"] for r in rows] == [1, 2]
+    assert [(r["basis"], r["n"]) for r in rows] == [("clamped-free", 1), ("clamped-free", 2),
+                                                   ("loaded", 1), ("loaded", 2)]
+    assert png.stat().st_size > 1000
+    text = subprocess.run([flexarm, "validate", "--n", "2", "--basis", "clamped-free", "--out",
+                           str(png)], capture_output=True, text=True, timeout=300).stdout
+    assert "| clamped-free | 2 |" in text and "loaded" not in text and str(png) in text
     # Rayleigh-Ritz: the assumed modes sit above the finite elements
     assert all(e > -1e-6 for r in rows for e in r["rel_error"])
     bad = subprocess.run([flexarm, "validate", "--n-max", "0"], capture_output=True, text=True,
