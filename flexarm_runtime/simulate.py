@@ -57,6 +57,7 @@ class SimulationResult:
     observer: ObserverDesign | None = None
     #: (N, 4) theta_hat - theta (rad) and tip_hat - tip (m) on the trajectory's grid.
     estimation_error: np.ndarray | None = None
+    basis: str = "clamped-free"
 
     def summary(self) -> dict:
         """The INTERFACE.md JSON object of this run."""
@@ -65,6 +66,8 @@ class SimulationResult:
             out["controller"] = self.case.controller
         if self.inversion_model != "plant":
             out["inversion_model"] = self.inversion_model
+        if self.basis != "clamped-free":
+            out["basis"] = self.basis
         if self.sample_rate is not None:
             out["sample_rate_hz"] = self.sample_rate
         if self.stabiliser is not None and self.stabiliser.method != "place":
@@ -245,7 +248,8 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
              design_params: ArmParams | None = None, inversion_model: str = "plant",
              t_end: float | None = None, sample_rate: float = DEFAULT_SAMPLE_RATE,
              stabiliser_opts: tuple = (2.0, 2.0, "place"), compare: bool = True,
-             hardware: Hardware | None = None) -> SimulationResult:
+             hardware: Hardware | None = None,
+             basis: str = "clamped-free") -> SimulationResult:
     """Simulate a case of the thesis.
 
     Parameters
@@ -264,6 +268,11 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
         Adaptive controller's zero-order-hold rate, Hz (chapter 5).
     stabiliser_opts : (shift_rigid, shift_elastic, method)
         Chapter 5 stabiliser design.
+    compare : bool
+        Also run the case's comparison controller, if it names one.
+    basis : {"clamped-free", "loaded"}
+        Mode-shape basis of the model (``load_model(n, basis=...)``); plant,
+        inversion and stabiliser all use it.
     hardware : Hardware, optional
         Run the controller as a digital controller on real actuators, optionally
         from the sensors through an observer (:mod:`.hardware`); ``sample_rate``
@@ -279,7 +288,7 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
         raise ValueError(f"sample_rate must be a positive frequency in Hz, got {sample_rate}")
     design = design_params or ArmParams.nominal()
     plant = plant or design.replace(**case.plant)
-    model = load_model(n)
+    model = load_model(n, basis=basis)
     t0 = time.perf_counter()
     obs = est = None
     p_inv = plant if inversion_model == "plant" else design
@@ -298,9 +307,10 @@ def simulate(case: Case | str, n: int = 2, plant: ArmParams | None = None,
     result = SimulationResult(case=case, n=n, plant=plant, design_params=design,
                               inversion_model=inversion_model, stabiliser=d, trajectory=traj,
                               metrics=metrics, wall_s=time.perf_counter() - t0, sample_rate=rate,
-                              hardware=hardware, observer=obs, estimation_error=est)
+                              hardware=hardware, observer=obs, estimation_error=est,
+                              basis=basis)
     if compare and case.compare_with:
         result.complete = simulate(case.with_controller(case.compare_with), n, plant, design,
                                    inversion_model, t_end, sample_rate, stabiliser_opts, False,
-                                   hardware)
+                                   hardware, basis)
     return result
