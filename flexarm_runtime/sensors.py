@@ -102,7 +102,8 @@ def output_matrix(model, p) -> np.ndarray:
 
     Raises for a basis whose root curvatures are not known here.
     """
-    basis = model.manifest.get("basis", "clamped-free")
+    basis = model.manifest.get("basis", {"name": "clamped-free"})
+    basis = basis.get("name") if isinstance(basis, dict) else basis
     if basis != "clamped-free":
         raise ValueError(f"strain gauges are implemented for the clamped-free basis, "
                          f"the model uses {basis!r}")
