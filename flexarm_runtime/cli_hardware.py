@@ -25,6 +25,9 @@ def add_hardware_options(p) -> None:
                    help="pure delay from controller to motors, s (up to 64 sample periods)")
     g.add_argument("--observer", choices=("luenberger", "kalman"), default=None,
                    help="read only encoders and root strain gauges and estimate q, q'")
+    g.add_argument("--observer-scope", choices=("all", "stabiliser"), default="all",
+                   help="with --observer: every law and the switch read the estimate (default), "
+                   "or only the stabiliser")
     g.add_argument("--noise-theta", type=float, default=0.0, metavar="RAD",
                    help="encoder noise standard deviation, rad (with --observer)")
     g.add_argument("--noise-strain", type=float, default=0.0, metavar="PER_M",
@@ -67,6 +70,6 @@ def hardware_from_args(args, case, default_rate_ch5: float):
                           seed=args.noise_seed)
         return Hardware(sample_rate=rate, torque_limit=_torque_limit(args.torque_limit),
                         motor_lag=args.motor_lag, delay=args.delay, observer=args.observer,
-                        sensors=sensors)
+                        sensors=sensors, observer_scope=args.observer_scope)
     except ValueError as exc:
         raise UsageError(str(exc).replace("sample_rate", "--control-rate")) from None

@@ -4,8 +4,8 @@ One sample period T, as a CasADi SX function of the loop state, that sample's
 sensor noise and the parameters:
 
 1. measure ``y = C x`` plus noise, quantised (:mod:`.sensors`);
-2. the laws read the exact state while tracking; with an observer, the stabiliser
-   reads the estimate, started at the switch (see below);
+2. the laws read the exact state, or with an observer its estimate (all laws and
+   the switch, or the stabiliser only: ``Hardware.observer_scope``);
 3. the case's law (:func:`_inverse_law_step` for chapters 3-4 with the N_s
    switch, :func:`_chapter5_law_step` for the adaptive law then u* - F dx)
    gives the torque u[k] and updates its memory (servo integral by the
@@ -129,7 +129,7 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
                   else dict(k_switch=1, u_star=2))
     PL = Layout(p_plant=12, p_inv=12, theta_star=2, F=2 * (2 * k + 2), q_star=k - 2, **law_params,
                 L=2 * k * N_OUTPUTS, C=N_OUTPUTS * 2 * k, sigma=N_OUTPUTS, steps=N_OUTPUTS,
-                u_lim=2, tau=1, obs_box=1, sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1,
+                u_lim=2, tau=1, obs_box=1, obs_all=1, q_init=k - 2, sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1,
                 frac=1)
     x, xs = S.sym("x")
     p, ps = PL.sym("P")
@@ -139,19 +139,23 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
     C = ca.reshape(ps["C"], N_OUTPUTS, 2 * k)
     y = C @ ca.vertcat(z, zd) + ps["sigma"] * noise
     y = ca.if_else(ps["steps"] > 0, ca.floor(y / ca.fmax(ps["steps"], 1e-300) + 0.5) * ps["steps"], y)
-    before, on, mem = _switch_state(ps, xs, z, zd, family, T)
     x_exact = ca.vertcat(z, zd)
     if observer:
-        # The estimate starts once both joints are within obs_box of theta* (default: at
-        # t = 0) from the encoders, the static deflection q* and rest; the stabiliser reads
-        # it, the tracking law before the switch reads the exact state.  (With slow rigid
-        # error poles a z*-designed gain is unstable 2 deg from theta*: docs/REPORT.md.)
-        near = ca.mmax(ca.fabs(z[0:2] - ps["theta_star"])) <= ps["obs_box"]
+        # The estimate starts once the encoders read both joints within obs_box of theta*
+        # (default: at t = 0) from those readings, a static deflection q_init and rest.  With
+        # obs_all every law and the switch read it (measured variables only); otherwise only
+        # the stabiliser does.  (With slow rigid error poles a z*-designed gain is unstable
+        # 2 deg from theta*: docs/REPORT.md.)
+        near = ca.mmax(ca.fabs(y[0:2] - ps["theta_star"])) <= ps["obs_box"]
         ob_new = ca.if_else(ca.logic_or(xs["ob"] > 0.5, near), 1, 0)
-        x_init = ca.vertcat(y[0:2], ps["q_star"], ca.SX.zeros(k))
+        x_init = ca.vertcat(y[0:2], ps["q_init"], ca.SX.zeros(k))
         xh_use = ca.if_else(xs["ob"] > 0.5, xs["xh"], x_init)
-        xe = ca.if_else(on, xh_use, x_exact)
+        read_all = ca.logic_and(ps["obs_all"] > 0.5, ob_new > 0.5)
+        x_sw = ca.if_else(read_all, xh_use, x_exact)
+        before, on, mem = _switch_state(ps, xs, x_sw[:k], x_sw[k:], family, T)
+        xe = ca.if_else(ca.logic_or(read_all, on), xh_use, x_exact)
     else:
+        before, on, mem = _switch_state(ps, xs, z, zd, family, T)
         xe = x_exact
     ze, zde = xe[:k], xe[k:]
     if family == "inverse":
@@ -226,8 +230,11 @@ def _onehot(i: int) -> np.ndarray:
 
 
 def pack_params(loop: DigitalLoop, *, plant, p_inv, theta_star, stabiliser, hardware,
-                observer=None, gains=None, may_switch=True, k_switch=0) -> np.ndarray:
-    """The parameter vector of ``loop`` for one run (see :func:`digital_loop`)."""
+                observer=None, gains=None, may_switch=True, k_switch=0, q_init=None) -> np.ndarray:
+    """The parameter vector of ``loop`` for one run (see :func:`digital_loop`).
+
+    ``q_init``: the deflection the estimate starts from (default q*, the terminal one).
+    """
     k = len(stabiliser.z_star)
     m, frac = hardware.delay_split
     law = (dict(G0=gains[0], G1=gains[1], G2=gains[2], may_switch=float(may_switch))
@@ -240,11 +247,17 @@ def pack_params(loop: DigitalLoop, *, plant, p_inv, theta_star, stabiliser, hard
                             **law, L=L, C=C, sigma=hardware.sensors.sigma,
                             steps=hardware.sensors.steps, u_lim=lim, tau=hardware.motor_lag,
                             obs_box=np.radians(hardware.observer_start_deg),
+                            obs_all=float(hardware.observer_scope == "all"),
+                            q_init=stabiliser.z_star[2:] if q_init is None else q_init,
                             sel_now=_onehot(m), sel_old=_onehot(m + 1 if frac else m), frac=frac)
 
 
 def initial_state(loop: DigitalLoop, k: int, x_hat0=None, design: AdaptiveDesign = AdaptiveDesign()):
-    """The arm at rest at z = 0, controller memory cleared; ``x_hat0`` the observer's start."""
+    """The arm at rest at z = 0, controller memory cleared.
+
+    ``x_hat0`` (2k,): the observer is running from t = 0 with this estimate (default: it
+    starts by its own rule, :class:`~flexarm_runtime.hardware.Hardware`).
+    """
     S = loop.state
     vals = {name: np.zeros(s.stop - s.start) for name, s in S.slices.items()}
     if "t_sw" in vals:
@@ -252,7 +265,7 @@ def initial_state(loop: DigitalLoop, k: int, x_hat0=None, design: AdaptiveDesign
     if "beta" in vals:
         vals["beta"][:], vals["eps"][:] = design.beta0, design.eps0
     if x_hat0 is not None and vals["xh"].size:
-        vals["xh"][:] = x_hat0
+        vals["xh"][:], vals["ob"][:] = x_hat0, 1.0     # started, from x_hat0
     return S.pack(**vals)
 
 

@@ -64,6 +64,9 @@ class Hardware:
     observer_start_deg : float
         The estimate starts once both joints are this close to theta*, deg (default
         360: from t = 0; the default poles keep the z*-designed gain stable along the motion).
+    observer_scope : {"all", "stabiliser"}
+        Which laws read the estimate: all of them and the switch (measured variables
+        only), or only the stabiliser (the tracking law reads the exact state).
     """
 
     sample_rate: float = DEFAULT_CONTROL_RATE
@@ -74,6 +77,7 @@ class Hardware:
     sensors: Sensors = field(default_factory=Sensors)
     observer_poles: tuple | None = None
     observer_start_deg: float = 360.0
+    observer_scope: str = "all"
 
     def __post_init__(self):
         if not (np.isfinite(self.sample_rate) and self.sample_rate > 0):
@@ -92,6 +96,8 @@ class Hardware:
                              f"got {self.delay!r}")
         if self.observer is not None and self.observer not in OBSERVERS:
             raise ValueError(f"observer must be one of {OBSERVERS} or None, got {self.observer!r}")
+        if self.observer_scope not in ("all", "stabiliser"):
+            raise ValueError(f"observer_scope must be 'all' or 'stabiliser', got {self.observer_scope!r}")
         if self.observer is None and not self.sensors.ideal:
             raise ValueError("sensor noise and quantisation need an observer: without one the "
                              "controller reads the exact state")
@@ -118,6 +124,7 @@ class Hardware:
                 out[name] = getattr(self, name)
         if self.observer is not None:
             out["observer"] = self.observer
+            out["observer_scope"] = self.observer_scope
             s = self.sensors
             out["sensors"] = {k: getattr(s, k) for k in ("noise_theta", "noise_strain",
                                                         "quant_theta", "quant_strain", "seed")}

@@ -222,8 +222,12 @@ def _run_digital(model, case, plant, design, p_inv, hardware: Hardware, t_end, s
         t_sw = (case.switch_time or 0.0) if case.controller == "adaptive" else 0.0
         extra = dict(k_switch=int(round(t_sw / T)))
     obs = _observer(model, design, tuple(d.z_star), hardware) if hardware.observer else None
+    # the estimate starts from the static deflection where it starts: the hanging arm
+    # (theta = 0, gravity along the links) at t = 0, else the terminal q*
+    q_init = (model.equilibrium(np.zeros(2), p_inv)[0][2:] if hardware.observer_start_deg >= 180
+              else d.z_star[2:])
     P = pack_params(loop, plant=plant, p_inv=p_inv, theta_star=THETA_STAR, stabiliser=d,
-                    hardware=hardware, observer=obs, **extra)
+                    hardware=hardware, observer=obs, q_init=q_init, **extra)
     run = run_digital(loop, initial_state(loop, k), P, t_end, hardware.sensors.seed,
                       noisy=not hardware.sensors.ideal)
     u, th_c, th_c_d, tip, _, est = (np.array(v).T for v in loop.record.map(len(run.t))(

@@ -101,17 +101,51 @@ def test_default_gain_holds_along_the_motion_but_slow_rigid_poles_do_not(setup):
     assert rate(slow.L, slow.C, (85, 55)) > 0
 
 
-def test_tracking_phase_reads_the_exact_state_and_the_estimate_converges():
-    hw = Hardware(sample_rate=20_000.0)
-    full = simulate("3A", t_end=0.5, hardware=hw)
+def test_noise_free_observer_started_right_reproduces_the_full_state_controller():
+    """Estimate from t = 0 at the hanging arm's static state, the truth's start: nothing differs."""
+    full = simulate("3A", t_end=0.5, hardware=Hardware(sample_rate=20_000.0))
     obs = simulate("3A", t_end=0.5, hardware=Hardware(sample_rate=20_000.0, observer="luenberger"))
-    assert np.array_equal(obs.trajectory.z, full.trajectory.z)
-    # the estimate starts at t = 0 from (theta, q*, 0, 0); the truth starts at q = 0
-    tip_err = np.abs(obs.estimation_error[:, 2:])
-    assert np.all(tip_err[0] == 0)                   # the first record precedes the start
-    start = np.max(tip_err[1:5])
-    assert start > 5e-3                              # static tip deflections are 3.1 and 0.7 cm
-    assert np.max(tip_err[-50:]) < 1e-2 * start
+    assert np.max(np.abs(obs.trajectory.z - full.trajectory.z)) < 1e-12
+    assert np.max(np.abs(obs.estimation_error)) < 1e-12
+
+
+def test_estimate_converges_from_a_wrong_start(kind="luenberger"):
+    """A wrong initial estimate during 3A's motion (tracking on the exact state) dies out."""
+    from flexarm_runtime.command import tracking_gains
+    from flexarm_runtime.digital import digital_loop, initial_state, pack_params, run_digital
+    from flexarm_runtime.simulate import TRACKING_POLES, _inverse_design
+    model, p = load_model(2), ArmParams.nominal()
+    hw = Hardware(sample_rate=20_000.0, observer=kind, observer_scope="stabiliser")
+    d = _inverse_design(model, p, 2.0, None)
+    loop = digital_loop(model, "inverse", hw.sample_period, observer=True, split_delay=False,
+                        command_poles=(-2.0, -2 + 2j, -2 - 2j))
+    obs = design_observer(kind, model, p, d.z_star, hw.sample_period)
+    P = pack_params(loop, plant=p, p_inv=p, theta_star=THETA_STAR, stabiliser=d, hardware=hw,
+                    observer=obs, gains=tracking_gains(TRACKING_POLES), may_switch=False)
+    x_hat0 = np.zeros(2 * model.k)
+    x_hat0[2:6] = [5e-3, -2e-3, 3e-3, 1e-3]          # modal coordinates, m
+    run = run_digital(loop, initial_state(loop, model.k, x_hat0=x_hat0), P, 1.0)
+    S = loop.state
+    err = S.unpack(run.X, "xh") - np.hstack([S.unpack(run.X, "z"), S.unpack(run.X, "zd")])
+    size = np.max(np.abs(err[:, 2:6]), axis=1)
+    assert size[0] == pytest.approx(5e-3)
+    # slowest error pole -210 /s: down to rounding within 0.2 s ...
+    assert np.min(size[150:300]) < 1e-10 * size[0]
+    # ... and then (a finding, docs/REPORT.md) rounding regrows where the frozen error
+    # dynamics along the motion are unstable, but stays small over this 1 s
+    assert size[-1] < 1e-2 * size[0]
+
+
+def test_kalman_filter_is_slow_in_one_mode_whatever_the_weights(setup):
+    """The steady-state filter leaves a slow error mode near -1 /s (docs/REPORT.md): the
+    Riccati solution is accurate (residual), the slowness is the design's, not rounding."""
+    model, p, z_star = setup
+    rates = []
+    for torque_sigma, state_sigma in ((1.0, 1e-6), (10.0, 1e-3)):
+        d = design_observer("kalman", model, p, z_star, T, torque_sigma=torque_sigma,
+                            state_sigma=state_sigma)
+        rates.append(np.log(np.max(np.abs(d.error_poles))) / T)
+    assert all(-3.0 < r < 0 for r in rates), rates
 
 
 def test_noise_is_seeded_and_reaches_the_estimate():
