@@ -157,8 +157,10 @@ def _hardware_robustness(args, case) -> int:
         from pathlib import Path
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
+        from .hardware_sweep import hardware_limit_figure
         (out / f"robustness-{case.id}-{name}.json").write_text(json.dumps(rep, indent=1))
         rep["table"] = str(out / f"robustness-{case.id}-{name}.json")
+        rep["plot"] = str(hardware_limit_figure([rep], out / f"robustness-{case.id}-{name}.png"))
     if args.json:
         print(json.dumps(rep))
         return 0
@@ -171,6 +173,7 @@ def _hardware_robustness(args, case) -> int:
         state = r["outcome"] + (f", settled {r['t_settle']:.3f} s" if r["t_settle"] is not None
                                 else (f" at {r['t_unbounded']:.3f} s" if r["t_unbounded"] else ", not settled"))
         print(f"    {r['value']:12.4g}  {state}")
-    if rep.get("table"):
-        print(f"  wrote {rep['table']}")
+    for key in ("table", "plot"):
+        if rep.get(key):
+            print(f"  wrote {rep[key]}")
     return 0

@@ -12,7 +12,7 @@ from dataclasses import replace
 
 from .hardware import Hardware
 
-__all__ = ["HARDWARE_SETTINGS", "with_setting", "hardware_limit"]
+__all__ = ["HARDWARE_SETTINGS", "with_setting", "hardware_limit", "hardware_limit_figure"]
 
 #: Hardware settings a sweep may vary: name -> (unit, larger is more severe).
 HARDWARE_SETTINGS = {
@@ -104,3 +104,41 @@ def _pool_in_order(hws, case, n, t_end, opts, workers):
 def _indexed_verdict(task):
     i, inner = task
     return i, _verdict(inner)
+
+
+def hardware_limit_figure(reports: list[dict], path):
+    """t_settle (s) against the setting for one or more :func:`hardware_limit` reports.
+
+    Runs that stay bounded without settling sit on the top edge (t_end), diverged
+    ones are crosses on the axis; the dotted lines mark each limit.
+    """
+    from pathlib import Path
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from .output import save_figure
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    top = 0.0
+    for i, rep in enumerate(reports):
+        rows = sorted(rep["rows"], key=lambda r: r["value"])
+        top = max([top] + [r["t_settle"] or 0 for r in rows])
+    top = top * 1.1 or 1.0
+    for i, rep in enumerate(reports):
+        rows = sorted(rep["rows"], key=lambda r: r["value"])
+        c = f"C{i}"
+        x = [r["value"] for r in rows]
+        y = [r["t_settle"] if r["t_settle"] is not None else (top if r["outcome"] == "ok" else 0)
+             for r in rows]
+        ax.plot(x, y, "o-", color=c, label=f"{rep['case']} ({rep['hardware'].get('control_rate_hz', 0):g} Hz)")
+        bad = [r["value"] for r in rows if r["outcome"] != "ok"]
+        ax.plot(bad, [0] * len(bad), "x", color=c, ms=9)
+        if rep["limit"] is not None:
+            ax.axvline(rep["limit"], color=c, ls=":", lw=1)
+    name = reports[0]["setting"]
+    ax.set_xlabel(f"{name} ({reports[0]['unit']})")
+    ax.set_ylabel("t_settle (s); top: bounded, not settled; x: diverged")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"settling against {name}", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, Path(path))
