@@ -148,6 +148,29 @@ def test_loaded_basis_beats_clamped_free_at_every_n(loaded_models, derived_model
         validation_table(ns=(2,), elements=20, models={2: derived_models[2]}, basis="loaded")
 
 
+def test_gravity_gap_to_fe_is_the_missing_axial_force_term(nominal):
+    """With gravity, MODEL.md's V has no foreshortening: adding link 2's 1/2 int N w2'^2
+    (N the static axial force, compression here) to K_q closes the gap to the FE."""
+    model = load_model(2, basis="loaded")
+    c = modal_constants(2, *basis_spec("loaded", nominal.as_dict()).ratios(2))
+    b, sg = np.array(c.roots, float), np.array(c.sigma, float)
+    xg, wg = np.polynomial.legendre.leggauss(200)
+    xi, w = (xg + 1) / 2, wg / 2
+    bx = np.outer(xi, b)
+    raw = np.cosh(bx) - np.cos(bx) - sg * (np.sinh(bx) - np.sin(bx))
+    dphi = b * (np.sinh(bx) + np.sin(bx) - sg * (np.cosh(bx) - np.cos(bx)))
+    dphi = dphi / np.sqrt(w @ raw**2) / nominal.L2
+    N = nominal.g * np.cos(THETA.sum()) * (nominal.m_p + nominal.rho2 * nominal.L2 * (1 - xi))
+    z = np.concatenate([THETA, np.zeros(4)])
+    D, H = model.mass_matrix(z, nominal), model.hess_V(z, nominal)
+    H[4:, 4:] += nominal.L2 * (dphi * (w * N)[:, None]).T @ dphi
+    am = np.sqrt(eigh(H[2:, 2:], D[2:, 2:], eigvals_only=True))
+    fe = fe_frequencies(THETA, nominal, elements=40, count=4, gravity=True)
+    gap = assumed_mode_frequencies(model, THETA, nominal, gravity=True) / fe - 1
+    assert np.all(gap[:3] > 8e-4)                             # 0.1-0.5 % without the term
+    np.testing.assert_allclose(am[:3], fe[:3], rtol=5e-5)      # basis error only with it
+
+
 def test_loaded_model_D_is_symmetric_positive_definite():
     model = load_model(2, basis="loaded")
     rng = np.random.default_rng(8)
