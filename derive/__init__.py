@@ -2,8 +2,7 @@
 
 Pipeline, one module per step:
 
-* :mod:`derive.basis`     -- the mode-shape bases ("clamped-free", "loaded") and their tip loads;
-* :mod:`derive.modes`     -- clamped-free or tip-loaded roots, dimensionless modal integrals (mpmath);
+* :mod:`derive.modes`     -- clamped-free roots and dimensionless modal integrals (mpmath);
 * :mod:`derive.energies`  -- kinetic and potential energy of MODEL.md (SymPy);
 * :mod:`derive.lagrange`  -- D(z), h(z, zd), dV/dz, d2V/dz2, tip deflections (SymPy);
 * :mod:`derive.to_casadi` -- SymPy expressions to CasADi SX graphs;
@@ -12,8 +11,7 @@ Pipeline, one module per step:
 * :mod:`derive.fingerprint`, :mod:`derive.c_templates` -- content hashes and the C batch loop,
   free of SymPy/CasADi imports so the runtime can use them.
 
-Run ``python -m derive --n N [--basis loaded]`` (what ``make derive N=N [BASIS=loaded]`` and
-``flexarm derive`` call).
+Run ``python -m derive --n N`` (what ``make derive N=N`` and ``flexarm derive`` call).
 """
 
 #: Physical parameters in the order they enter every generated function (MODEL.md).
