@@ -31,10 +31,12 @@ def _cmd_exudyn_check(args) -> int:
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
     res = run_check(n_max=args.n_max, elements=args.elements, t_end=args.t_end,
-                    release_elements=args.release_elements, release=not args.no_release)
+                    release_elements=args.release_elements, release=not args.no_release,
+                    basis=args.basis)
     figure = None
     if out_dir is not None and "release" in res:
-        figure = plot_release(res, out_dir / "exudyn_release.png")
+        suffix = "" if res.get("basis", "clamped-free") == "clamped-free" else f"-{res['basis']}"
+        figure = plot_release(res, out_dir / f"exudyn_release{suffix}.png")
     if args.json:
         print(json.dumps(_summary(res, figure)))
     else:
@@ -62,6 +64,7 @@ def _summary(res: dict, figure) -> dict:
 
 def register(sub) -> None:
     """Add the ``exudyn-check`` subcommand to the ``flexarm`` subparsers ``sub``."""
+    from derive.basis import BASES, DEFAULT_BASIS
     e = sub.add_parser(
         "exudyn-check", help="assumed modes beside an Exudyn (ANCF) finite-element arm",
         description="Independent finite-element check with Exudyn (pip install exudyn): "
@@ -78,8 +81,10 @@ def register(sub) -> None:
     e.add_argument("--release-elements", type=int, default=8,
                    help="ANCF elements per link for the release run (default 8)")
     e.add_argument("--t-end", type=float, default=2.0, help="release duration, s (default 2)")
+    e.add_argument("--basis", default=DEFAULT_BASIS, choices=BASES,
+                   help=f"mode basis of our models (default {DEFAULT_BASIS})")
     e.add_argument("--no-release", action="store_true", help="frequency tables only")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--out", metavar="DIR", default=None,
-                   help="write the release figure DIR/exudyn_release.png")
+                   help="write the release figure DIR/exudyn_release[-BASIS].png")
     e.set_defaults(func=_cmd_exudyn_check)

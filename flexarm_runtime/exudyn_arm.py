@@ -9,8 +9,8 @@ frame of MODEL.md (X = Exudyn's x, pointing down, gravity along +x; Y = Exudyn's
 - link i: ``elements`` cable elements of length ``Li / elements``, line mass
   ``rho_i``, bending stiffness ``EI_i`` and an axial stiffness
   ``axial_factor * EI_i / Li**2`` (MODEL.md's links are inextensible; with the
-  default factor 1e6 the first four locked frequencies move by < 1e-6 relative
-  between factors 1e6 and 1e8);
+  default factor 1e6 the first four locked frequencies are within 6e-6 of their
+  values at 1e8);
 - joint 1: link 1's root node stays at the origin; **locked**, its slope vector is
   also fixed at ``(cos th1, sin th1)`` (the clamped joint);
 - joint 2: link 2's root node stays at link 1's tip node; **locked**, its slope is
@@ -34,6 +34,7 @@ under gravity.
 from __future__ import annotations
 
 import inspect
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +126,24 @@ def _cable(ii, **kw):
         kw = {("physics" + k[0].upper() + k[1:] if k != "nodeNumbers" else k): v
               for k, v in kw.items()}
     return ii.ObjectANCFCable2D(**kw)
+
+
+@contextmanager
+def _quiet(exu):
+    """Exudyn's console output off (its warnings would break ``--json``); errors still raise."""
+    cfg = getattr(exu, "config", None)
+    if cfg is not None and hasattr(cfg, "printToConsole"):  # exudyn >= 1.13
+        old, cfg.printToConsole = cfg.printToConsole, False
+        try:
+            yield
+        finally:
+            cfg.printToConsole = old
+        return
+    exu.SetWriteToConsole(False)
+    try:
+        yield
+    finally:
+        exu.SetWriteToConsole(True)
 
 
 def _set_solver(ss, exu, sparse: bool, sensors_period: float | None = None):
@@ -220,7 +239,8 @@ def solve_static(arm: ExudynArm) -> np.ndarray:
     ss.staticSolver.newton.relativeTolerance = 1e-10
     ss.staticSolver.newton.absoluteTolerance = 1e-8
     _set_solver(ss, exu, sparse=False)
-    arm.mbs.SolveStatic(ss)
+    with _quiet(exu):
+        arm.mbs.SolveStatic(ss)
     arm.check_joints()
     return np.asarray(arm.mbs.systemData.GetODE2Coordinates(), float)
 
@@ -280,7 +300,8 @@ def exudyn_release(theta, p: ArmParams, t_end: float = 2.0, dt: float = 1e-4,
     ss.timeIntegration.newton.absoluteTolerance = 1e-8
     ss.timeIntegration.verboseMode = 0
     _set_solver(ss, exu, sparse=True, sensors_period=sample)
-    arm.mbs.SolveDynamic(ss)
+    with _quiet(exu):
+        arm.mbs.SolveDynamic(ss)
     arm.check_joints(tol=1e-7)
     data = [np.asarray(arm.mbs.GetSensorStoredData(s), float) for s in sensors]
     refs = [np.asarray(arm.mbs.GetNodeParameter(n, "referenceCoordinates"), float) for n in nodes]

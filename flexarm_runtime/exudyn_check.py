@@ -39,13 +39,14 @@ RELEASE_NS = (2, 4)
 LOWPASS_HZ = 10.0
 
 
-def load_models(ns, root: str, models: dict | None = None) -> dict:
+def load_models(ns, root, models: dict | None = None, basis: str | None = None) -> dict:
     """``{n: Model}`` for ``ns``: given ones, the committed/current ones, else derived into ``root``."""
-    from .fem import _model_for
+    from derive.basis import DEFAULT_BASIS
+    from .validate import model_for
     models = dict(models or {})
     for n in ns:
         if int(n) not in models:
-            models[int(n)] = _model_for(int(n), root)
+            models[int(n)] = model_for(int(n), basis or DEFAULT_BASIS, root=root)
     return models
 
 
@@ -199,25 +200,31 @@ def release_comparison(models: dict, p: ArmParams | None = None, t_end: float = 
 
 def run_check(n_max: int = 5, elements: int = DEFAULT_ELEMENTS, t_end: float = 2.0,
               models: dict | None = None, release: bool = True,
-              release_elements: int = 8) -> dict:
+              release_elements: int = 8, basis: str | None = None) -> dict:
     """Everything :func:`format_check` prints: the three tables and the release errors.
 
     ``elements`` per link for the eigenvalue problems, ``release_elements`` for the
     (much longer) release run; models for n other than 2 are derived into a
-    temporary folder unless given in ``models``.
+    temporary folder unless given in ``models``; ``basis`` names the mode basis
+    (:mod:`derive.basis`, default clamped-free).
     """
     require_exudyn()
     with tempfile.TemporaryDirectory(prefix="flexarm-exudyn-") as tmp:
         ns = sorted(set(range(1, n_max + 1)) | (set(RELEASE_NS) if release else set()))
-        models = load_models(ns, tmp, models)
+        models = load_models(ns, tmp, models, basis)
         table = {n: models[n] for n in range(1, n_max + 1)}
-        out = {"theta_deg": list(THETA_STAR_DEG),
+        out = {"theta_deg": list(THETA_STAR_DEG), "basis": models[ns[0]].basis,
                "locked_gravity": locked_table(table, elements=elements, gravity=True),
                "locked_g0": locked_table(table, elements=elements, gravity=False),
                "free_g0": free_table(table, elements=elements)}
         from .fem import fe_frequencies
         out["fem_g0"] = fe_frequencies(np.radians(THETA_STAR_DEG), ArmParams.nominal(),
                                        80, count=4).tolist()
+        try:  # fem.py's geometric stiffness on the undeformed geometry (newer fem.py)
+            out["fem_gravity"] = fe_frequencies(np.radians(THETA_STAR_DEG), ArmParams.nominal(),
+                                                80, count=4, gravity=True).tolist()
+        except TypeError:
+            pass
         if release:
             out["release"] = release_comparison({n: models[n] for n in RELEASE_NS},
                                                 t_end=t_end, elements=release_elements)
@@ -240,13 +247,20 @@ def _table(block: dict, title: str) -> list[str]:
 def format_check(res: dict) -> str:
     """Markdown text of :func:`run_check`'s result."""
     lg = res["locked_gravity"]
-    lines = _table(lg, f"Locked joints at θ* = (90, 60) deg, gravity-loaded static state "
+    lines = [f"Mode basis: {res.get('basis', 'clamped-free')}", ""]
+    lines += _table(lg, f"Locked joints at θ* = (90, 60) deg, gravity-loaded static state "
                    f"(Exudyn: {lg['elements']} ANCF elements per link, linearised about its "
                    f"static solution):")
     tip = lg["exudyn_tip"]
     lines += [f"Static tip deflections: Exudyn ({100 * tip[0]:.4f}, {100 * tip[1]:.4f}) cm; "
               + "; ".join(f"n={r['n']} ({100 * r['tip'][0]:.4f}, {100 * r['tip'][1]:.4f})"
                           for r in lg["rows"]), ""]
+    if "fem_gravity" in res:
+        ex, fe = np.array(lg["exudyn"]), np.array(res["fem_gravity"])[:len(lg["exudyn"])]
+        lines += ["Exudyn vs fem.py with gravity (fem.py: geometric stiffness of the axial "
+                  "forces on the undeformed geometry): "
+                  + ", ".join(f"{w:.4f} / {f:.4f} ({100 * (w / f - 1):+.2f} %)"
+                              for w, f in zip(ex, fe)), ""]
     lines += _table(res["locked_g0"], "Locked joints, g = 0:")
     if "fem_g0" in res:
         ex = np.array(res["locked_g0"]["exudyn"])
@@ -276,26 +290,43 @@ def format_check(res: dict) -> str:
     return "\n".join(lines)
 
 
-def plot_release(res: dict, path) -> str:
-    """Figure of the release tip histories (Exudyn and ours for each n); returns the path."""
+def plot_release(res: dict, path, zoom: float = 0.3) -> str:
+    """Figure of the release: tips over 0-``zoom`` s raw (left), the whole run low-passed
+    (right, tips) and theta1 (bottom); returns the path."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     rel = res["release"]
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-    ref = rel["exudyn"]
-    for ax, key, label in zip(axes, ("u_e1", "u_e2", "theta1"),
-                              ("u_e1 (cm)", "u_e2 (cm)", "θ1 (deg)")):
-        scale = 100.0 if key != "theta1" else 180.0 / np.pi
-        ax.plot(ref["t"], scale * np.asarray(ref[key]), "k-", lw=1.2, label="Exudyn")
-        for n, h in rel["ours"].items():
-            ax.plot(h["t"], scale * np.asarray(h[key]), lw=0.8, label=f"ours n={n}")
-        ax.set_ylabel(label)
+    lp = rel.get("lowpass_hz") or LOWPASS_HZ
+    runs = [("Exudyn", rel["exudyn"], dict(color="k", lw=1.3))]
+    runs += [(f"ours n={n}", h, dict(lw=0.9)) for n, h in rel["ours"].items()]
+    fig, axes = plt.subplots(3, 2, figsize=(12, 9))
+    for row, key in enumerate(("u_e1", "u_e2")):
+        for label, h, style in runs:
+            t, u = np.asarray(h["t"]), 100.0 * np.asarray(h[key])
+            i = t <= zoom + 1e-9
+            axes[row, 0].plot(t[i], u[i], label=label, **style)
+            f = _lowpass({"t": t, "u_e1": u, "u_e2": u}, lp)["u_e1"]
+            axes[row, 1].plot(t, f, label=label, **style)
+        axes[row, 0].set_ylabel(f"{key} (cm)")
+        axes[row, 0].set_title(f"{key}, first {zoom:g} s")
+        axes[row, 1].set_title(f"{key}, {lp:g} Hz zero-phase low-pass")
+    for label, h, style in runs:
+        axes[2, 0].plot(h["t"], np.degrees(h["theta1"]), label=label, **style)
+        th = np.interp(rel["exudyn"]["t"], h["t"], h["theta1"])
+        if label != "Exudyn":
+            axes[2, 1].plot(rel["exudyn"]["t"], np.degrees(th - rel["exudyn"]["theta1"]),
+                            label=label, **style)
+    axes[2, 0].set_ylabel("θ1 (deg)")
+    axes[2, 1].set_ylabel("θ1 − θ1,Exudyn (deg)")
+    for ax in axes.ravel():
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper right", ncol=3)
-    axes[0].set_title("Release at θ* = (90, 60) deg, joints torque-free, gravity on")
-    axes[-1].set_xlabel("t (s)")
+    for ax in axes[2]:
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(loc="lower right", ncol=3, fontsize=8)
+    fig.suptitle("Release at θ* = (90, 60) deg from the gravity-loaded static state, joints "
+                 f"torque-free ({res.get('basis', 'clamped-free')} basis)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return str(path)

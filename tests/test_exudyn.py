@@ -9,8 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("exudyn", reason="exudyn wheel not installed: the Exudyn finite-element "
-                    "checks are skipped")
+try:  # pytest.importorskip, but also for a wheel that is present and fails to import
+    import exudyn  # noqa: F401
+except ImportError:
+    pytest.skip("exudyn wheel not installed: the Exudyn finite-element checks are skipped",
+                allow_module_level=True)
 
 from flexarm_runtime.exudyn_arm import build_arm, exudyn_frequencies, solve_static  # noqa: E402
 from flexarm_runtime.exudyn_check import (free_table, history_errors, locked_table,  # noqa: E402
@@ -143,3 +146,21 @@ def test_cli_frequency_tables_json(capsys):
     assert [r["n"] for r in out["locked_gravity"]["rows"]] == [1, 2]
     assert out["locked_gravity"]["rows"][1]["rel_error"][0] == pytest.approx(0.0280, abs=5e-4)
     assert "release" not in out and out["figure"] is None
+
+
+def test_loaded_basis_matches_exudyn_at_g0_and_isolates_the_gravity_model(tmp_path_factory):
+    """The load-aware basis (derive.basis "loaded"), n = 2, measured against Exudyn:
+
+    g = 0: < 0.003 % on modes 1-3, +0.38 % on mode 4 (so the clamped-free errors are
+    the basis); gravity on: -0.08 %, +0.54 %, +0.34 %, +0.63 %
+    and the same at n = 3..5: MODEL.md's gravity has no foreshortening, so no
+    axial-force geometric stiffness (the Rayleigh-Ritz bound no longer holds: omega1 is low).
+    """
+    from flexarm_runtime.validate import model_for
+    m = {2: model_for(2, "loaded", root=tmp_path_factory.mktemp("loaded"))}
+    g0 = np.array(locked_table(m, gravity=False)["rows"][0]["rel_error"])
+    assert np.all(np.abs(g0[:3]) < 1e-4) and 0.003 < g0[3] < 0.0045
+    g = np.array(locked_table(m, gravity=True)["rows"][0]["rel_error"])
+    np.testing.assert_allclose(g[:3], [-0.0008, 0.0054, 0.0034], atol=3e-4)
+    free = free_table(m)["rows"][0]["rel_error"]
+    assert abs(free[0]) < 1e-4 and 0.003 < free[1] < 0.006
