@@ -136,10 +136,34 @@ def test_estimate_converges_from_a_wrong_start(kind="luenberger"):
     assert size[-1] < 1e-2 * size[0]
 
 
+def _doubling_dare(A, C, Q, R, iters=80):
+    """Filter DARE by the structure-preserving doubling algorithm (independent of scipy's QZ)."""
+    n = A.shape[0]
+    Ak, G, H, I = A.T.copy(), C.T @ np.linalg.solve(R, C), Q.copy(), np.eye(n)
+    for _ in range(iters):
+        W = I + G @ H
+        WA, WG = np.linalg.solve(W, Ak), np.linalg.solve(W, G)
+        Ak, G, H_new = Ak @ WA, G + Ak @ WG @ Ak.T, H + Ak.T @ H @ WA
+        done = np.max(np.abs(H_new - H)) <= 1e-15 * np.max(np.abs(H_new))
+        H = H_new
+        if done:
+            break
+    return H
+
+
 def test_kalman_filter_is_slow_in_one_mode_whatever_the_weights(setup):
-    """The steady-state filter leaves a slow error mode near -1 /s (docs/REPORT.md): the
-    Riccati solution is accurate (residual), the slowness is the design's, not rounding."""
+    """The steady-state filter leaves a slow error mode near -1 /s (docs/REPORT.md). An
+    independent doubling solution of the Riccati equation gives the same gain: the slowness
+    is the optimal filter's, not rounding."""
     model, p, z_star = setup
+    d = design_observer("kalman", model, p, z_star, T)
+    n = d.Ad.shape[0]
+    G = np.hstack([d.Bd, np.eye(n)])
+    Q = G @ np.diag([1.0, 1.0] + [1e-12] * n) @ G.T
+    R = np.diag(Sensors().effective_variance())
+    P = _doubling_dare(d.Ad, d.C, Q, R)
+    L = d.Ad @ P @ d.C.T @ np.linalg.inv(d.C @ P @ d.C.T + R)
+    assert np.allclose(L, d.L, rtol=1e-5, atol=1e-7 * np.max(np.abs(L)))
     rates = []
     for torque_sigma, state_sigma in ((1.0, 1e-6), (10.0, 1e-3)):
         d = design_observer("kalman", model, p, z_star, T, torque_sigma=torque_sigma,
