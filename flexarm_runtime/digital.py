@@ -57,7 +57,7 @@ class DigitalLoop:
 
 
 def _switch_state(ps, xs, z, zd, family, T):
-    """(stabiliser on at the previous sample, on at this one, memory of the switch).
+    """(stabiliser on at this sample, memory of the switch).
 
     The switch reads the joint encoders and rates (theta, theta'), never the estimate.
     """
@@ -66,8 +66,8 @@ def _switch_state(ps, xs, z, zd, family, T):
         inside = switch_box(z, zd, ps["theta_star"]) <= 0
         s_new = ca.if_else(before, 1, ca.if_else(inside, ps["may_switch"], 0))
         t_sw = ca.if_else(ca.logic_and(ca.logic_not(before), s_new > 0.5), xs["count"] * T, xs["t_sw"])
-        return before, s_new > 0.5, {"s": s_new, "t_sw": t_sw}
-    return xs["count"] > ps["k_switch"], xs["count"] >= ps["k_switch"], {}
+        return s_new > 0.5, {"s": s_new, "t_sw": t_sw}
+    return xs["count"] >= ps["k_switch"], {}
 
 
 def _inverse_law_step(model, ps, xs, ze, zde, c, cmd, T, simplified, on):
@@ -123,14 +123,15 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
     memory_layout = ({"w": 2, "s": 1, "t_sw": 1} if family == "inverse"
                      else {"beta": 4, "eps": 1, "zs": 2})
     nb = 2 * (MAX_DELAY_SAMPLES + 1)
-    S = Layout(z=k, zd=k, c=ref.size, ua=2, xh=2 * k if observer else 0, ob=1 if observer else 0, **memory_layout, buf=nb,
-               count=1, u_max=2, thd_max=2, tip_max=2, err_max=2)
+    S = Layout(z=k, zd=k, c=ref.size, ua=2, xh=2 * k if observer else 0,
+               ob=1 if observer else 0, **memory_layout, buf=nb, count=1,
+               u_max=2, thd_max=2, tip_max=2, err_max=2)
     law_params = (dict(G0=2, G1=2, G2=2, may_switch=1) if family == "inverse"
                   else dict(k_switch=1, u_star=2))
     PL = Layout(p_plant=12, p_inv=12, theta_star=2, F=2 * (2 * k + 2), q_star=k - 2, **law_params,
                 L=2 * k * N_OUTPUTS, C=N_OUTPUTS * 2 * k, sigma=N_OUTPUTS, steps=N_OUTPUTS,
-                u_lim=2, tau=1, obs_box=1, obs_all=1, q_init=k - 2, sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1,
-                frac=1)
+                u_lim=2, tau=1, obs_box=1, obs_all=1, q_init=k - 2,
+                sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1, frac=1)
     x, xs = S.sym("x")
     p, ps = PL.sym("P")
     noise = ca.SX.sym("noise", N_OUTPUTS)
@@ -152,10 +153,10 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
         xh_use = ca.if_else(xs["ob"] > 0.5, xs["xh"], x_init)
         read_all = ca.logic_and(ps["obs_all"] > 0.5, ob_new > 0.5)
         x_sw = ca.if_else(read_all, xh_use, x_exact)
-        before, on, mem = _switch_state(ps, xs, x_sw[:k], x_sw[k:], family, T)
+        on, mem = _switch_state(ps, xs, x_sw[:k], x_sw[k:], family, T)
         xe = ca.if_else(ca.logic_or(read_all, on), xh_use, x_exact)
     else:
-        before, on, mem = _switch_state(ps, xs, z, zd, family, T)
+        on, mem = _switch_state(ps, xs, z, zd, family, T)
         xe = x_exact
     ze, zde = xe[:k], xe[k:]
     if family == "inverse":
@@ -284,7 +285,9 @@ def run_digital(loop: DigitalLoop, x0: np.ndarray, P: np.ndarray, t_end: float,
     """Advance the digital loop from t = 0 to t_end, recording on its record grid.
 
     The noise is drawn block by block from ``numpy.random.default_rng(sensors_seed)``
-    (standard normal; the loop scales it by each channel's sigma).
+    (standard normal; the loop scales it by each channel's sigma).  A state beyond the
+    physical bounds, or any non-finite entry (a diverged estimate included), ends the
+    run as "unbounded".
     """
     dt = loop.sample_period * loop.per_record
     n_rec = int(round(t_end / dt))
