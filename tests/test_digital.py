@@ -119,3 +119,27 @@ def test_bad_hardware_is_refused_with_what_is_allowed():
         Hardware(sensors=Sensors(noise_theta=1e-3))
     with pytest.raises(ValueError, match="motor_lag must be"):
         Hardware(motor_lag=float("nan"))
+
+
+def test_chapter5_digital_loop_equals_the_sampled_adaptive_loop():
+    """5A's adaptive phase: the digital loop at 1 MHz against sampled.py's own loop (same rule)."""
+    from flexarm_runtime.simulate import _adaptive_phase
+    model = load_model(2)
+    t_end = 0.02
+    ref_traj, _, _, _ = _adaptive_phase(model, ArmParams.nominal(), 1e6, t_end)
+    got = simulate("5A", t_end=t_end, hardware=Hardware(sample_rate=1e6)).trajectory
+    assert got.z.shape == ref_traj.z.shape
+    assert np.max(np.abs(got.z - ref_traj.z)) < 1e-12
+    # the law chatters sample to sample (its boundary layer), so compare the running peaks
+    for key in ("u_m", "thd_m", "ue_m", "the_m"):
+        assert np.allclose(got.peaks[key], ref_traj.peaks[key], rtol=1e-9), key
+
+
+def test_chapter5_stabiliser_phase_converges_to_the_continuous_loop():
+    """5A0 (u* - F dx from t = 0, |F| ~ 5e4) held at 1 and 2 MHz: first order in T."""
+    cont = simulate("5A0", t_end=0.05).trajectory
+    scale = np.max(np.abs(cont.z), axis=0) + 1e-12
+    errs = [np.max(np.abs(simulate("5A0", t_end=0.05, hardware=Hardware(sample_rate=r)).trajectory.z
+                          - cont.z) / scale) for r in (1e6, 2e6)]
+    assert errs[0] < 0.03                      # measured 0.020
+    assert 1.8 < errs[0] / errs[1] < 2.2       # measured 2.02
