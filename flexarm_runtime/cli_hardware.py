@@ -23,8 +23,9 @@ def add_hardware_options(p) -> None:
                    help="first-order motor lag time constant, s")
     g.add_argument("--delay", type=float, default=0.0, metavar="D",
                    help="pure delay from controller to motors, s (up to 64 sample periods)")
-    g.add_argument("--observer", choices=("luenberger", "kalman"), default=None,
-                   help="read only encoders and root strain gauges and estimate q, q'")
+    g.add_argument("--observer", choices=("luenberger", "kalman", "ekf"), default=None,
+                   help="read only encoders and root strain gauges and estimate q, q' (ekf: "
+                   "extended Kalman filter, gain from the Jacobian at the estimate)")
     g.add_argument("--observer-scope", choices=("all", "stabiliser"), default="all",
                    help="with --observer: every law and the switch read the estimate (default), "
                    "or only the stabiliser")

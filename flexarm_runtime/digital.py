@@ -43,6 +43,8 @@ __all__ = ["DigitalLoop", "digital_loop", "run_digital", "RECORDS_PER_CALL"]
 
 #: Records (1 ms each) advanced per call of the compiled loop.
 RECORDS_PER_CALL = 50
+#: Order of the Taylor series of expm(A T) in the EKF's Jacobian.
+EKF_EXPM_ORDER = 6
 
 
 @dataclass
@@ -112,24 +114,50 @@ def _advance(f_plant, y, ua, p, u_cmd, tau, span, n_sub):
     return y, ua
 
 
+def _ekf_gain(f_obs, xh, u, p, ps, xs, C, T, n):
+    """Predictor-form EKF: gain K and next covariance from the Jacobian at (x_hat, u).
+
+    Phi's Jacobian is expm(A T) by its Taylor series to :data:`EKF_EXPM_ORDER` (the
+    spectral radius of A T is 0.014 at 100 kHz for this arm, but A is far from normal):
+    K = F P C' (C P C' + R)^-1,  P+ = F P F' - K (C P C' + R) K' + Q.
+    """
+    xo, uo, po = ca.SX.sym("xo", n), ca.SX.sym("uo", 2), ca.SX.sym("po", p.shape[0])
+    jac = ca.Function("observer_jac", [xo, uo, po], [ca.jacobian(f_obs(xo, uo, po), xo)])
+    A = jac(xh, u, p)
+    AT, I = A * T, ca.DM.eye(n)
+    F = I
+    for j in range(EKF_EXPM_ORDER, 0, -1):      # Horner: I + AT (I + AT/2 (I + ...))
+        F = I + AT @ F / j
+    P = ca.if_else(xs["ob"] > 0.5, ca.reshape(xs["cov"], n, n), ca.reshape(ps["P0"], n, n))
+    S = C @ P @ C.T + ca.reshape(ps["Rk"], N_OUTPUTS, N_OUTPUTS)
+    K = F @ P @ C.T @ ca.inv(S)
+    P_next = F @ P @ F.T - K @ S @ K.T + ca.reshape(ps["Qk"], n, n)
+    return K, ca.vec((P_next + P_next.T) / 2)
+
+
 @lru_cache(maxsize=None)
 def digital_loop(model: Model, family: str, sample_period: float, *, observer: bool,
                  split_delay: bool, command_poles: tuple = (), simplified: bool = False,
-                 design: AdaptiveDesign = AdaptiveDesign()) -> DigitalLoop:
-    """Build the digital loop; ``family`` is ``"inverse"`` (chapters 3-4) or ``"chapter5"``."""
+                 design: AdaptiveDesign = AdaptiveDesign(), ekf: bool = False) -> DigitalLoop:
+    """Build the digital loop; ``family`` is ``"inverse"`` (chapters 3-4) or ``"chapter5"``.
+
+    ``ekf``: the observer's gain is an extended Kalman filter's (covariance in the state).
+    """
     k, T = model.k, sample_period
     _, per_record = record_interval(T)
     ref = CommandGenerator(poles=command_poles) if family == "inverse" else ReferenceModel()
     memory_layout = ({"w": 2, "s": 1, "t_sw": 1} if family == "inverse"
                      else {"beta": 4, "eps": 1, "zs": 2})
     nb = 2 * (MAX_DELAY_SAMPLES + 1)
+    n_cov = (2 * k) ** 2 if (observer and ekf) else 0
     S = Layout(z=k, zd=k, c=ref.size, ua=2, xh=2 * k if observer else 0,
-               ob=1 if observer else 0, **memory_layout, buf=nb, count=1,
+               ob=1 if observer else 0, cov=n_cov, **memory_layout, buf=nb, count=1,
                u_max=2, thd_max=2, tip_max=2, err_max=2)
     law_params = (dict(G0=2, G1=2, G2=2, may_switch=1) if family == "inverse"
                   else dict(k_switch=1, u_star=2))
     PL = Layout(p_plant=12, p_inv=12, theta_star=2, F=2 * (2 * k + 2), q_star=k - 2, **law_params,
                 L=2 * k * N_OUTPUTS, C=N_OUTPUTS * 2 * k, sigma=N_OUTPUTS, steps=N_OUTPUTS,
+                Qk=n_cov, Rk=N_OUTPUTS**2 if n_cov else 0, P0=n_cov,
                 u_lim=2, tau=1, obs_box=1, obs_all=1, q_init=k - 2,
                 sel_now=MAX_DELAY_SAMPLES + 1, sel_old=MAX_DELAY_SAMPLES + 1, frac=1)
     x, xs = S.sym("x")
@@ -190,9 +218,14 @@ def digital_loop(model: Model, family: str, sample_period: float, *, observer: b
         xh = xh_use
         for _ in range(n_sub):
             xh = rk4_hold(lambda xx, _t: f_obs(xx, u, p), xh, h)
-        L = ca.reshape(ps["L"], 2 * k, N_OUTPUTS)
+        if ekf:
+            L, cov_next = _ekf_gain(f_obs, xh_use, u, p, ps, xs, C, T, 2 * k)
+        else:
+            L = ca.reshape(ps["L"], 2 * k, N_OUTPUTS)
         parts.append(ca.if_else(ob_new > 0.5, xh + L @ (y - C @ xh_use), x_init))
         parts.append(ob_new)
+        if ekf:
+            parts.append(ca.if_else(ob_new > 0.5, cov_next, ps["P0"]))
     th_cn = ref.outputs(c_n, ps["theta_star"])[0]
     tip_n = model.casadi_function("tip_deflection")(z_n, ps["p_plant"])
     parts += [mem[name] for name in memory_layout] + [buf, xs["count"] + 1,
@@ -243,9 +276,12 @@ def pack_params(loop: DigitalLoop, *, plant, p_inv, theta_star, stabiliser, hard
     C = observer.C if observer is not None else np.zeros((N_OUTPUTS, 2 * k))
     L = observer.L if observer is not None else np.zeros((2 * k, N_OUTPUTS))
     lim = hardware.torque_limit if hardware.torque_limit is not None else (1e300, 1e300)
+    cov = dict(Qk=[], Rk=[], P0=[])
+    if loop.params.slices["Qk"].stop > loop.params.slices["Qk"].start:
+        cov = dict(Qk=observer.Q, Rk=observer.R, P0=observer.P)
     return loop.params.pack(p_plant=plant.as_vector(), p_inv=p_inv.as_vector(),
                             theta_star=theta_star, F=stabiliser.F, q_star=stabiliser.z_star[2:],
-                            **law, L=L, C=C, sigma=hardware.sensors.sigma,
+                            **law, **cov, L=L, C=C, sigma=hardware.sensors.sigma,
                             steps=hardware.sensors.steps, u_lim=lim, tau=hardware.motor_lag,
                             obs_box=np.radians(hardware.observer_start_deg),
                             obs_all=float(hardware.observer_scope == "all"),

@@ -14,7 +14,10 @@ so near z* the estimation error obeys ``e[k+1] = (Ad - L C) e[k]``.
   (default :func:`default_observer_poles`), by ``control.place``;
 * ``"kalman"``: the steady-state filter ``control.dlqe`` with process noise
   entering as torque (G = Bd, covariance sigma_u^2 I) plus a small white
-  disturbance on every state, and the sensors' variances (:meth:`Sensors.effective_variance`).
+  disturbance on every state, and the sensors' variances (:meth:`Sensors.effective_variance`);
+* ``"ekf"``: an extended Kalman filter with the same noise model: the gain is
+  recomputed every sample from the Jacobian of the model at the estimate and the
+  applied torque (:mod:`.digital`), starting from the steady-state covariance at z*.
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ from .stabilizer import pole_mismatch
 __all__ = ["ObserverDesign", "plant_linearisation", "discretise", "default_observer_poles",
            "design_observer", "OBSERVERS"]
 
-OBSERVERS = ("luenberger", "kalman")
+OBSERVERS = ("luenberger", "kalman", "ekf")
 
 
 @dataclass(frozen=True)
@@ -44,6 +47,11 @@ class ObserverDesign:
     C: np.ndarray
     T: float
     requested: np.ndarray = field(default_factory=lambda: np.array([]))
+    #: Kalman filters: process covariance per sample (2k, 2k), sensor covariance (4, 4) and
+    #: the steady-state prior covariance at z* (2k, 2k); None for Luenberger.
+    Q: np.ndarray | None = None
+    R: np.ndarray | None = None
+    P: np.ndarray | None = None
 
     @property
     def error_poles(self) -> np.ndarray:
@@ -88,7 +96,7 @@ def design_observer(kind: str, model, p, z_star, T: float, sensors: Sensors | No
 
     Parameters
     ----------
-    kind : {"luenberger", "kalman"}
+    kind : {"luenberger", "kalman", "ekf"}
     poles : array_like of complex, optional
         Continuous-time error poles (2k) for ``"luenberger"``.
     torque_sigma : float
@@ -121,5 +129,6 @@ def design_observer(kind: str, model, p, z_star, T: float, sensors: Sensors | No
     G = np.hstack([Bd, np.eye(n)])
     QN = np.diag([torque_sigma**2] * 2 + [state_sigma**2] * n)
     RN = np.diag(sensors.effective_variance())
-    L, _, _ = control.dlqe(Ad, G, C, QN, RN)
-    return ObserverDesign(kind, np.asarray(L), Ad, Bd, C, T)
+    L, P, _ = control.dlqe(Ad, G, C, QN, RN)
+    return ObserverDesign(kind, np.asarray(L), Ad, Bd, C, T, Q=G @ QN @ G.T, R=RN,
+                          P=np.asarray(P))

@@ -210,7 +210,8 @@ def _run_digital(model, case, plant, design, p_inv, hardware: Hardware, t_end, s
     """The case's controller as a digital controller (:mod:`.digital`): (traj, design, observer, est)."""
     k, T = model.k, hardware.sample_period
     _, frac = hardware.delay_split
-    structure = dict(observer=hardware.observer is not None, split_delay=frac > 0)
+    structure = dict(observer=hardware.observer is not None, split_delay=frac > 0,
+                     ekf=hardware.observer == "ekf")
     if case.chapter in (3, 4):
         d = _inverse_design(model, design, case.elastic_shift, case.elastic_poles)
         loop = digital_loop(model, "inverse", T, command_poles=tuple(case.command_poles),

@@ -181,3 +181,33 @@ def test_noise_is_seeded_and_reaches_the_estimate():
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
     assert 0 < np.max(np.abs(a[:, :2] - quiet[:, :2])) < 1e-4   # the filter averages 1e-5 rad noise
+
+
+def test_ekf_step_at_z_star_is_the_steady_state_kalman_filter(setup):
+    """At (z*, u*) with the steady-state prior, one EKF step gives dlqe's gain and keeps P."""
+    from flexarm_runtime.digital import _ekf_gain
+    model, p, z_star = setup
+    d = design_observer("ekf", model, p, z_star, T)
+    k = model.k
+    _, u_star = model.equilibrium(THETA_STAR, p)
+    xo, uo, pp = ca.SX.sym("xo", 2 * k), ca.SX.sym("uo", 2), ca.SX.sym("p", 12)
+    fd = model.casadi_function("forward_dynamics")
+    f_obs = ca.Function("f", [xo, uo, pp], [ca.vertcat(xo[k:], fd(xo[:k], xo[k:], uo, pp))])
+    ps = {"P0": ca.DM(d.P.ravel(order="F")), "Rk": ca.DM(d.R.ravel(order="F")),
+          "Qk": ca.DM(d.Q.ravel(order="F"))}
+    xs = {"ob": 0, "cov": ca.DM.zeros((2 * k) ** 2)}
+    x_star = np.concatenate([z_star, np.zeros(k)])
+    K, P_next = _ekf_gain(f_obs, ca.DM(x_star), ca.DM(u_star), ca.DM(p.as_vector()), ps, xs,
+                          ca.DM(d.C), T, 2 * k)
+    K, P_next = np.array(ca.evalf(K)), np.array(ca.evalf(P_next)).reshape(2 * k, 2 * k, order="F")
+    assert np.allclose(K, d.L, rtol=1e-6, atol=1e-8 * np.max(np.abs(d.L)))
+    assert np.allclose(P_next, d.P, rtol=1e-6, atol=1e-8 * np.max(np.abs(d.P)))
+
+
+def test_ekf_captures_3b_with_noise_that_defeats_the_constant_gain():
+    """sigma_theta = 1e-6 rad, sigma_kappa = 1e-5 1/m per sample at 100 kHz, measured variables
+    only: the EKF settles 3B (the Luenberger gain fails above 7.75e-7 rad, docs/REPORT.md)."""
+    r = simulate("3B", hardware=Hardware(observer="ekf",
+                                        sensors=Sensors(noise_theta=1e-6, noise_strain=1e-5)))
+    assert r.metrics["outcome"] == "ok" and r.metrics["t_settle"] is not None
+    assert np.max(np.abs(r.estimation_error[:, 2:])) < 1e-4       # tips, m
