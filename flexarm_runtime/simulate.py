@@ -239,7 +239,7 @@ def _run_digital(model, case, plant, design, p_inv, hardware: Hardware, t_end, s
         t_switch = float(S.unpack(last, "t_sw")[0]) if on.any() else None
     else:
         on = run.t >= extra["k_switch"] * T - 1e-12
-        t_switch = extra["k_switch"] * T
+        t_switch = extra["k_switch"] * T if on.any() else None     # not reached: no switch
     peaks = {"u_m": S.unpack(last, "u_max"), "thd_m": S.unpack(last, "thd_max"),
              "ue_m": S.unpack(last, "tip_max"), "the_m": S.unpack(last, "err_max")}
     ok = run.outcome == "end"

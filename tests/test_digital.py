@@ -143,3 +143,9 @@ def test_chapter5_stabiliser_phase_converges_to_the_continuous_loop():
                           - cont.z) / scale) for r in (1e6, 2e6)]
     assert errs[0] < 0.03                      # measured 0.020
     assert 1.8 < errs[0] / errs[1] < 2.2       # measured 2.02
+
+
+def test_chapter5_switch_is_reported_only_when_reached():
+    short = simulate("5A", t_end=0.01, hardware=Hardware(sample_rate=1e6))
+    assert short.metrics["t_switch"] is None
+    assert not short.trajectory.stabiliser.any()
