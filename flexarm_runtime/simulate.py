@@ -185,10 +185,14 @@ def _run_chapter5(model, case, plant, design, t_end, sample_rate, stabiliser_opt
     t_switch = case.switch_time or 0.0
     x_ph = np.zeros(2 * k + ref.size)
     if case.controller == "adaptive" and t_switch > 0:
-        traj, stop, t_stop, x_ph = _adaptive_phase(model, plant, float(sample_rate), t_switch)
+        # a run shorter than the adaptive phase ends in it, without a switch
+        t_adapt = min(t_switch, t_end)
+        traj, stop, t_stop, x_ph = _adaptive_phase(model, plant, float(sample_rate), t_adapt)
         parts.append(traj)
         if stop == "unbounded":
             return Trajectory.concatenate(parts, outcome="unbounded", t_unbounded=t_stop), d
+        if t_end <= t_switch:
+            return Trajectory.concatenate(parts, outcome="ok"), d
     P = spec.params.pack(p_plant=plant.as_vector(), theta_star=THETA_STAR, F=d.F,
                          q_star=d.z_star[2:], u_star=d.u_star)
     x0 = np.concatenate([x_ph, np.zeros(2)])

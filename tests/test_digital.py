@@ -149,3 +149,6 @@ def test_chapter5_switch_is_reported_only_when_reached():
     short = simulate("5A", t_end=0.01, hardware=Hardware(sample_rate=1e6))
     assert short.metrics["t_switch"] is None
     assert not short.trajectory.stabiliser.any()
+    cont = simulate("5A", t_end=0.01)                 # the continuous-time path alike
+    assert cont.metrics["t_switch"] is None and cont.trajectory.t[-1] == pytest.approx(0.01)
+    assert np.allclose(cont.trajectory.z, short.trajectory.z, atol=1e-12)
