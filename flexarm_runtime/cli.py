@@ -46,6 +46,8 @@ def _add_sweep_options(p, samples: bool):
                        help="Monte-Carlo: N points uniform in the --vary ranges (COUNT optional)")
         p.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed (default 0)")
     p.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
+    p.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
+                   help="mode-shape basis (default clamped-free, the thesis's)")
     p.add_argument("--t-end", type=float, default=None, help="simulated time, s (default the case's)")
     p.add_argument("--design-params", metavar="FILE.toml", default=None,
                    help="parameters of the arm the controller is designed for (default nominal)")

@@ -21,6 +21,16 @@ def _sweep_inputs(args):
     return varies, links
 
 
+def _sim_options(args) -> dict | None:
+    """simulate() options a sweep passes to every point: t_end and the basis when given."""
+    opts = {}
+    if args.t_end is not None:
+        opts["t_end"] = args.t_end
+    if args.basis != "clamped-free":
+        opts["basis"] = args.basis
+    return opts or None
+
+
 def _cmd_sweep(args) -> int:
     from pathlib import Path
     from .cases import get_case
@@ -45,7 +55,7 @@ def _cmd_sweep(args) -> int:
                         base=base, design=design, out=out, workers=args.workers,
                         scheduler=args.scheduler, resume=args.resume,
                         progress=bar.update if bar is not None else None,
-                        options={"t_end": args.t_end} if args.t_end is not None else None)
+                        options=_sim_options(args))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     finally:
@@ -53,7 +63,7 @@ def _cmd_sweep(args) -> int:
             bar.close()
     plots = [] if res.interrupted else sweep_plots(res, res.param_columns[:len(varies)], out,
                                                    grid=args.samples is None)
-    summary = {"case": case.id, "n": args.n, "points": res.total, "computed": res.computed,
+    summary = {"case": case.id, "n": args.n, "basis": args.basis, "points": res.total, "computed": res.computed,
                "skipped": res.skipped, "outcomes": res.outcomes(), "table": str(res.path),
                "plots": [str(p) for p in plots], "interrupted": res.interrupted,
                "wall_s": round(res.wall_s, 3)}
@@ -95,7 +105,7 @@ def _cmd_robustness(args) -> int:
         rep = robustness(case, varies[0], links, n=args.n, design=design, out=out,
                          workers=args.workers, scheduler=args.scheduler,
                          progress=bar.update if bar is not None else None,
-                         simulate=not args.no_simulate, t_end=args.t_end)
+                         simulate=not args.no_simulate, t_end=args.t_end, basis=args.basis)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     finally:
@@ -150,7 +160,9 @@ def _hardware_robustness(args, case) -> int:
     hw = hardware_from_args(args, case, 1e6) or Hardware()
     try:
         rep = hardware_limit(case.id, name, values, hw, n=args.n, t_end=args.t_end,
-                             refine=args.refine, workers=args.workers or (os.cpu_count() or 1))
+                             refine=args.refine, workers=args.workers or (os.cpu_count() or 1),
+                             sim_options={"basis": args.basis} if args.basis != "clamped-free"
+                             else None)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.out:

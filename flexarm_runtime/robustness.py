@@ -44,12 +44,12 @@ def closed_loop_max_real(model, case, plant: ArmParams, F) -> float:
     return float(np.max(np.linalg.eigvals(Acl).real))
 
 
-def linear_map(case, points, n=2, base=None, design=None) -> list[float]:
+def linear_map(case, points, n=2, base=None, design=None, basis="clamped-free") -> list[float]:
     """Largest real part for each point (a dict of plant parameters over ``base``)."""
     from .cases import get_case
     from .model import load_model
     case = get_case(case) if isinstance(case, str) else case
-    model = load_model(n)
+    model = load_model(n, basis=basis)
     base = base or ArmParams.nominal().replace(**case.plant)
     d = _design(model, case, design or ArmParams.nominal())
     F = None if case.stabiliser == "off" else d.F
@@ -83,24 +83,26 @@ def _crossings(x, y) -> list[float]:
 
 
 def robustness(case, vary, links=(), *, n=2, design=None, out=None, workers=None,
-               scheduler=None, progress=None, simulate=True, t_end=None) -> dict:
+               scheduler=None, progress=None, simulate=True, t_end=None,
+               basis="clamped-free") -> dict:
     """Linear verdicts and (``simulate=True``) the sweep's outcomes over one varied parameter."""
     from .cases import get_case
     from .sweep import make_points, run_sweep
     case = get_case(case) if isinstance(case, str) else case
     base = ArmParams.nominal().replace(**case.plant)
     cols, points = make_points([vary], links, base=base)
-    max_re = linear_map(case, points, n, base, design)
+    max_re = linear_map(case, points, n, base, design, basis)
     x = [p[vary.name] for p in points]
     stable = [m < 0 for m in max_re]
     rows = [{"point": i, **p, "max_real": m, "linear": "stable" if s else "unstable"}
             for i, (p, m, s) in enumerate(zip(points, max_re, stable))]
-    report = {"case": case.id, "n": n, "vary": vary.name, "linked": cols[1:],
+    report = {"case": case.id, "n": n, "basis": basis, "vary": vary.name, "linked": cols[1:],
               "stable_intervals": intervals(x, stable), "zero_crossings": _crossings(x, max_re)}
     if simulate:
         sw = run_sweep(case, [vary], links, n=n, base=base, design=design, out=out,
                        workers=workers, scheduler=scheduler, progress=progress,
-                       options={"t_end": t_end} if t_end is not None else None)
+                       options={**({"t_end": t_end} if t_end is not None else {}),
+                                **({"basis": basis} if basis != "clamped-free" else {})} or None)
         by_point = {r["point"]: r for r in sw.rows}
         for r in rows:
             sim = by_point.get(r["point"])
