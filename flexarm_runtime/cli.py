@@ -182,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(default out/sweep-<CASE>)")
     sw.add_argument("--resume", action="store_true",
                     help="keep the points already in the table (same index and values)")
+    add_hardware_options(sw)
     sw.set_defaults(func=_cmd_sweep)
     ro = sub.add_parser("robustness", help="linear stable range of a design beside simulation",
                         description="For each value of one plant parameter, the largest real "

@@ -21,9 +21,14 @@ def _sweep_inputs(args):
     return varies, links
 
 
-def _sim_options(args) -> dict | None:
-    """simulate() options a sweep passes to every point: t_end and the basis when given."""
+def _sim_options(args, case=None) -> dict | None:
+    """simulate() options a sweep passes to every point: t_end, basis, hardware when given."""
     opts = {}
+    if case is not None:
+        from .cli_hardware import hardware_from_args
+        hw = hardware_from_args(args, case, 1e6)
+        if hw is not None:
+            opts["hardware"] = hw
     if args.t_end is not None:
         opts["t_end"] = args.t_end
     if args.basis != "clamped-free":
@@ -55,7 +60,7 @@ def _cmd_sweep(args) -> int:
                         base=base, design=design, out=out, workers=args.workers,
                         scheduler=args.scheduler, resume=args.resume,
                         progress=bar.update if bar is not None else None,
-                        options=_sim_options(args))
+                        options=_sim_options(args, case))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     finally:

@@ -80,3 +80,14 @@ def test_limit_search_brackets_the_threshold(monkeypatch):
     # the mildest value failing: no limit
     monkeypatch.setattr(hardware_sweep, "_verdict", lambda t: ("unbounded", None, 0.1))
     assert hardware_limit("3B", "motor_lag", [0, 1e-3], Hardware())["limit"] is None
+
+
+def test_sweep_runs_every_point_on_the_requested_hardware(tmp_path):
+    r = _run("sweep", "3A", "--vary", "m_p=3:5:2", "--t-end", "0.05", "--control-rate", "20000",
+             "--torque-limit", "0.3", "--workers", "1", "--json", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    rows = (tmp_path / "sweep-3A.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    for line in rows[1:]:
+        row = dict(zip(header, line.split(",")))
+        assert float(row["u_m_1"]) == 0.3 and float(row["u_m_2"]) <= 0.3
