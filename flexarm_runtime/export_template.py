@@ -162,6 +162,22 @@ _FINISH = r"""
 }
 """
 
+#: The step's opening, shared by both controller families: argument checks, memory copy,
+#: the command generator (or reference model) advanced by one RK4 step over dt.
+_STEP_HEAD = r"""int flexarm_ctrl_step(flexarm_ctrl_state *s, const double x[FLEXARM_CTRL_NX], double t,
+                      const flexarm_ctrl_params *p, double out_torque[2])
+{
+    flexarm_ctrl_state m;
+    double dt = 0.0, e_now[2], u[2];
+    int i, rc = flexarm_ctrl_check(s, x, t, p, out_torque);
+    if (rc != FLEXARM_CTRL_OK) return rc;
+    m = *s;
+    if (m.started) {
+        dt = t - m.t_prev;
+        flexarm_ctrl_rk4(m.c, dt, p);
+    }
+"""
+
 STEP_INVERSE = r"""
 /* Command generator (3.11) per joint, c = (theta_c, theta_c', theta_c''). */
 static void flexarm_ctrl_rhs(const double c[6], const flexarm_ctrl_params *p, double d[6])
@@ -186,19 +202,7 @@ static int flexarm_ctrl_in_ns(const double x[FLEXARM_CTRL_NX], const flexarm_ctr
     return 1;
 }
 
-int flexarm_ctrl_step(flexarm_ctrl_state *s, const double x[FLEXARM_CTRL_NX], double t,
-                      const flexarm_ctrl_params *p, double out_torque[2])
-{
-    flexarm_ctrl_state m;
-    double dt = 0.0, e_now[2], u[2];
-    int i, rc = flexarm_ctrl_check(s, x, t, p, out_torque);
-    if (rc != FLEXARM_CTRL_OK) return rc;
-    m = *s;
-    if (m.started) {
-        dt = t - m.t_prev;
-        flexarm_ctrl_rk4(m.c, dt, p);
-    }
-    for (i = 0; i < 2; ++i) e_now[i] = x[i] - m.c[i];
+""" + _STEP_HEAD + r"""    for (i = 0; i < 2; ++i) e_now[i] = x[i] - m.c[i];
     if (m.started)
         for (i = 0; i < 2; ++i) m.w[i] = m.w[i] + dt / 2.0 * (m.e_prev[i] + e_now[i]);
     if (p->stabiliser && !m.switched && flexarm_ctrl_in_ns(x, p)) m.switched = 1;
@@ -216,19 +220,7 @@ static void flexarm_ctrl_rhs(const double c[6], const flexarm_ctrl_params *p, do
     }
 }
 """ + _RK4 + r"""
-int flexarm_ctrl_step(flexarm_ctrl_state *s, const double x[FLEXARM_CTRL_NX], double t,
-                      const flexarm_ctrl_params *p, double out_torque[2])
-{
-    flexarm_ctrl_state m;
-    double dt = 0.0, e_now[2], u[2];
-    int i, rc = flexarm_ctrl_check(s, x, t, p, out_torque);
-    if (rc != FLEXARM_CTRL_OK) return rc;
-    m = *s;
-    if (m.started) {
-        dt = t - m.t_prev;
-        flexarm_ctrl_rk4(m.c, dt, p);
-    }
-    for (i = 0; i < 2; ++i) e_now[i] = x[i] - m.c[2 + i];
+""" + _STEP_HEAD + r"""    for (i = 0; i < 2; ++i) e_now[i] = x[i] - m.c[2 + i];
     if (m.started && !m.switched) {
         for (i = 0; i < 4; ++i) m.beta[i] = m.beta[i] + dt * m.beta_rate[i];
         m.eps = m.eps * exp(-p->n8 * dt);
