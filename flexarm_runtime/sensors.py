@@ -19,7 +19,6 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import quad
 
-from derive.modes import clamped_free_roots
 
 __all__ = ["Sensors", "output_matrix", "root_curvature_coefficients", "N_OUTPUTS"]
 
@@ -81,16 +80,21 @@ class Sensors:
 
 
 @lru_cache(maxsize=None)
-def root_curvature_coefficients(n: int) -> tuple[float, ...]:
-    """Phi_j''(0) of the dimensionless clamped-free modes (normalised int_0^1 Phi^2 = 1).
+def root_curvature_coefficients(n: int, mass_ratio: float = 0.0,
+                                inertia_ratio: float = 0.0) -> tuple[float, ...]:
+    """Phi_j''(0) of the dimensionless modes (normalised int_0^1 Phi^2 = 1) of one link.
 
-    ``w''(0) = sum_j Phi_j''(0) q_j / L^2``.  Computed from the roots by quadrature,
-    independently of the derivation's modal integrals.
+    ``mass_ratio``, ``inertia_ratio``: the tip body of the loaded basis (0, 0: clamped-free).
+    Both bases share the form Phi = cosh - cos - sigma (sinh - sin) with the derivation's
+    roots b and sigma, so Phi''(0) = 2 b^2 / norm; the norm is integrated here by scipy,
+    independently of the derivation's quadrature.  ``w''(0) = sum_j Phi_j''(0) q_j / L^2``.
     """
+    from derive.modes import modal_constants
+    mc = modal_constants(n) if mass_ratio == 0 and inertia_ratio == 0 else \
+        modal_constants(n, mass_ratio, inertia_ratio)
     out = []
-    for b in clamped_free_roots(n):
-        b = float(b)
-        sigma = (np.cosh(b) + np.cos(b)) / (np.sinh(b) + np.sin(b))
+    for b, sigma in zip(mc.roots, mc.sigma):
+        b, sigma = float(b), float(sigma)
         phi = lambda x: np.cosh(b * x) - np.cos(b * x) - sigma * (np.sinh(b * x) - np.sin(b * x))  # noqa: E731
         norm = np.sqrt(quad(lambda x: phi(x) ** 2, 0, 1, limit=200, epsabs=0, epsrel=1e-13)[0])
         out.append(2 * b**2 / norm)        # Phi''(0) = b^2 (1 + 1) before normalisation
@@ -98,21 +102,21 @@ def root_curvature_coefficients(n: int) -> tuple[float, ...]:
 
 
 def output_matrix(model, p) -> np.ndarray:
-    """C (4, 2k) with y = C (z, zd) for the model's basis and the arm ``p`` (lengths).
-
-    Raises for a basis whose root curvatures are not known here.
-    """
+    """C (4, 2k) with y = C (z, zd) for the model's basis and the arm ``p`` (lengths)."""
     basis = model.manifest.get("basis", {"name": "clamped-free"})
-    basis = basis.get("name") if isinstance(basis, dict) else basis
-    if basis != "clamped-free":
-        raise ValueError(f"strain gauges are implemented for the clamped-free basis, "
-                         f"the model uses {basis!r}")
+    name = basis.get("name") if isinstance(basis, dict) else basis
     n, k = model.n, model.k
-    c = np.asarray(root_curvature_coefficients(n))
+    if name == "clamped-free":
+        ratios = [(0.0, 0.0), (0.0, 0.0)]
+    elif name == "loaded":
+        ratios = [(float(li["mass_ratio"]), float(li["inertia_ratio"])) for li in basis["links"]]
+    else:
+        raise ValueError(f"strain gauges know the clamped-free and loaded bases, the model "
+                         f"uses {name!r}")
     C = np.zeros((N_OUTPUTS, 2 * k))
     C[0, 0] = C[1, 1] = 1.0
-    C[2, 2:2 + n] = c / p.L1**2
-    C[3, 2 + n:2 + 2 * n] = c / p.L2**2
+    C[2, 2:2 + n] = np.asarray(root_curvature_coefficients(n, *ratios[0])) / p.L1**2
+    C[3, 2 + n:2 + 2 * n] = np.asarray(root_curvature_coefficients(n, *ratios[1])) / p.L2**2
     return C
 
 

@@ -69,6 +69,29 @@ def test_strain_rows_are_the_root_curvature_of_the_modes(setup):
     assert C[0, 0] == C[1, 1] == 1.0 and np.count_nonzero(C) == 6
 
 
+def test_strain_rows_of_the_loaded_basis_and_an_observer_on_it():
+    """The loaded basis's C rows against FD of its own (tip-loaded) mode shapes, per link."""
+    model = load_model(2, basis="loaded")
+    p = ArmParams.nominal()
+    C = output_matrix(model, p)
+    h = 1e-4
+    for row, link, L in ((2, model.manifest["basis"]["links"][0], p.L1),
+                         (3, model.manifest["basis"]["links"][1], p.L2)):
+        mc = modal_constants(2, link["mass_ratio"], link["inertia_ratio"])
+        with mpmath.workdps(30):
+            for j, (b, s) in enumerate(zip(mc.roots, mc.sigma)):
+                phi = lambda x: (mpmath.cosh(b * x) - mpmath.cos(b * x)  # noqa: E731
+                                 - s * (mpmath.sinh(b * x) - mpmath.sin(b * x)))
+                norm = mpmath.sqrt(mpmath.quad(lambda x: phi(x) ** 2, [0, 1]))
+                d2 = float((2 * phi(0) - 5 * phi(h) + 4 * phi(2 * h) - phi(3 * h)) / h**2 / norm)
+                col = 2 + j if row == 2 else 4 + j
+                assert C[row, col] * L**2 == pytest.approx(d2, rel=1e-6)
+    assert not np.allclose(C, output_matrix(load_model(2), p))
+    r = simulate("3A", t_end=0.2, basis="loaded",
+                 hardware=Hardware(sample_rate=20_000.0, observer="luenberger"))
+    assert np.max(np.abs(r.estimation_error)) < 1e-12     # exact start, no noise: exact
+
+
 def test_quantisation_rounds_each_channel_to_its_step():
     x = ca.SX.sym("x", 2)
     f = ca.Function("m", [x], [measure(np.eye(2), x, np.zeros(2), np.zeros(2), np.array([0.1, 0.0]))])
