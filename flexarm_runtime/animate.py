@@ -1,8 +1,9 @@
 """Animation of a run: the deformed arm moving, drawn from the modal coordinates.
 
 The model reports only tip deflections, so the shape of each link is rebuilt
-here from the modal coordinates q (``trajectory.z[:, 2:]``) with the
-clamped-free mode shapes of MODEL.md, normalised so that int_0^L phi_j^2 dx = L
+here from the modal coordinates q (``trajectory.z[:, 2:]``) with the run's basis
+(clamped-free mode shapes of MODEL.md, or the loaded basis's tip-body modes),
+normalised so that int_0^L phi_j^2 dx = L
 (the normalisation is integrated here, by Gauss-Legendre quadrature, not taken
 from the derivation).  Geometry (MODEL.md): a point x of link 1 sits at
 R(theta1) (x, w1(x)); of link 2 at p_tip1 + R(a2) (x, w2(x)) with
@@ -21,16 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ModeShapes", "mode_shapes", "arm_points", "tip_deflections", "frame_indices",
-           "write_animation"]
+__all__ = ["ModeShapes", "mode_shapes", "basis_ratios", "arm_points", "tip_deflections",
+           "frame_indices", "write_animation"]
 
 
 class ModeShapes:
-    """phi_j(xi), phi_j'(xi) (d/dxi) of the first n clamped-free modes, xi = x / L in [0, 1]."""
+    """phi_j(xi), phi_j'(xi) (d/dxi) of the first n modes of one link, xi = x / L in [0, 1].
 
-    def __init__(self, n: int):
+    Clamped-free, or (``mass_ratio``, ``inertia_ratio`` > 0) the loaded basis's tip-body modes.
+    """
+
+    def __init__(self, n: int, mass_ratio: float = 0.0, inertia_ratio: float = 0.0):
         from derive.modes import modal_constants
-        mc = modal_constants(n)
+        mc = (modal_constants(n) if mass_ratio == 0 and inertia_ratio == 0
+              else modal_constants(n, mass_ratio, inertia_ratio))
         self.n = n
         self.b = np.array([float(b) for b in mc.roots])
         self.sigma = np.array([float(s) for s in mc.sigma])
@@ -56,27 +61,41 @@ class ModeShapes:
 
 
 @lru_cache(maxsize=None)
-def mode_shapes(n: int) -> ModeShapes:
-    return ModeShapes(n)
+def mode_shapes(n: int, mass_ratio: float = 0.0, inertia_ratio: float = 0.0) -> ModeShapes:
+    return ModeShapes(n, mass_ratio, inertia_ratio)
+
+
+#: Tip-body ratios (mass, inertia) per link: the clamped-free basis.
+CLAMPED_FREE = ((0.0, 0.0), (0.0, 0.0))
+
+
+def basis_ratios(n: int, basis: str = "clamped-free") -> tuple:
+    """Per-link (mass_ratio, inertia_ratio) of a basis, from its model's manifest."""
+    if basis == "clamped-free":
+        return CLAMPED_FREE
+    from .model import load_model
+    links = load_model(n, basis=basis).manifest["basis"]["links"]
+    return tuple((float(li["mass_ratio"]), float(li["inertia_ratio"])) for li in links)
 
 
 def _rot(a, x, w):
     return x * np.cos(a) - w * np.sin(a), x * np.sin(a) + w * np.cos(a)
 
 
-def arm_points(z, p, n: int, exaggerate: float = 1.0, points: int = 41) -> dict:
+def arm_points(z, p, n: int, exaggerate: float = 1.0, points: int = 41,
+               ratios=CLAMPED_FREE) -> dict:
     """Points of the deformed arm for one state z (k,), in the frame (X down, Y horizontal), m.
 
     Returns ``link1``/``link2`` (points, 2) arrays of (X, Y), ``tip1``, ``tip2`` (2,) and the
     local deflections ``w1``, ``w2`` (points,) along each link (unexaggerated).
+    ``ratios``: the basis's tip bodies per link (:func:`basis_ratios`).
     """
-    shapes = mode_shapes(n)
+    s1, s2 = mode_shapes(n, *ratios[0]), mode_shapes(n, *ratios[1])
     z = np.asarray(z, float)
     q1, q2 = z[2:2 + n], z[2 + n:2 + 2 * n]
     xi = np.linspace(0.0, 1.0, points)
-    phi = shapes.phi(xi)
-    w1, w2 = phi @ q1, phi @ q2
-    slope1 = (shapes.dphi(1.0) @ q1)[0] / p.L1
+    w1, w2 = s1.phi(xi) @ q1, s2.phi(xi) @ q2
+    slope1 = (s1.dphi(1.0) @ q1)[0] / p.L1
     K = float(exaggerate)
     X1, Y1 = _rot(z[0], p.L1 * xi, K * w1)
     a2 = z[0] + K * slope1 + z[1]
@@ -87,11 +106,11 @@ def arm_points(z, p, n: int, exaggerate: float = 1.0, points: int = 41) -> dict:
             "w1": w1, "w2": w2}
 
 
-def tip_deflections(z, n: int) -> np.ndarray:
+def tip_deflections(z, n: int, ratios=CLAMPED_FREE) -> np.ndarray:
     """(N, 2) tip deflections w_i(L_i) rebuilt from the modal coordinates of z (N, k)."""
     z = np.atleast_2d(np.asarray(z, float))
-    e = mode_shapes(n).phi(1.0)[0]
-    return np.column_stack([z[:, 2:2 + n] @ e, z[:, 2 + n:2 + 2 * n] @ e])
+    e1, e2 = mode_shapes(n, *ratios[0]).phi(1.0)[0], mode_shapes(n, *ratios[1]).phi(1.0)[0]
+    return np.column_stack([z[:, 2:2 + n] @ e1, z[:, 2 + n:2 + 2 * n] @ e2])
 
 
 def frame_indices(t, fps: float) -> np.ndarray:
@@ -113,6 +132,7 @@ def write_animation(result, path, exaggerate: float = 10.0, fps: float = 25.0, d
 
     path = Path(path)
     tr, p, n = result.trajectory, result.plant, result.n
+    ratios = basis_ratios(n, getattr(result, "basis", "clamped-free"))
     idx = frame_indices(tr.t, fps)
     reach = p.L1 + p.L2
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -135,7 +155,7 @@ def write_animation(result, path, exaggerate: float = 10.0, fps: float = 25.0, d
 
     def draw(i):
         j = idx[i]
-        pts = arm_points(tr.z[j], p, n, exaggerate)
+        pts = arm_points(tr.z[j], p, n, exaggerate, ratios=ratios)
         # screen: horizontal Y, vertical -X
         l1.set_data(pts["link1"][:, 1], -pts["link1"][:, 0])
         l2.set_data(pts["link2"][:, 1], -pts["link2"][:, 0])

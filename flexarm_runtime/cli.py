@@ -159,6 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "and gravity (+X) pointing down.",
                         epilog="example: flexarm animate 3B --out arm.gif --exaggerate 20 --fps 15")
     _add_case_options(an)
+    an.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
+                    help="mode-shape basis (default clamped-free, the thesis's)")
     an.add_argument("--out", required=True, metavar="FILE.gif", help="GIF file to write")
     an.add_argument("--exaggerate", type=float, default=10.0,
                     help="deflection exaggeration factor (default 10; 1 = true scale)")

@@ -160,7 +160,7 @@ def _cmd_animate(args) -> int:
         raise UsageError(f"--out {args.out!r} is a folder; give a file name ending in .gif")
     case, plant, design = case_setup(args)
     result = simulate(case, n=args.n, plant=plant, design_params=design, t_end=args.t_end,
-                      compare=False)
+                      compare=False, basis=args.basis)
     from .animate import write_animation
     path = write_animation(result, out, exaggerate=args.exaggerate, fps=args.fps)
     tr = result.trajectory

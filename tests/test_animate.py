@@ -85,3 +85,15 @@ def test_cli_bad_input_exit_2_nothing_written(tmp_path, capsys, monkeypatch, ext
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err and word in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_loaded_basis_shapes_rebuild_the_model_tips():
+    """With the loaded basis the rebuilt tip deflections equal the compiled model's, per link."""
+    from flexarm_runtime.animate import basis_ratios
+    from flexarm_runtime.simulate import simulate
+    r = simulate("3A", t_end=0.5, basis="loaded")
+    ratios = basis_ratios(2, "loaded")
+    assert ratios[0] != ratios[1] != (0.0, 0.0)
+    tr = r.trajectory
+    np.testing.assert_allclose(tip_deflections(tr.z, 2, ratios), tr.tip, rtol=0, atol=1e-9)
+    assert np.max(np.abs(tip_deflections(tr.z, 2) - tr.tip)) > 1e-4   # the clamped-free shapes differ
