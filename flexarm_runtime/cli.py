@@ -19,8 +19,19 @@ from . import cli_export
 from . import cli_exudyn
 
 
+BASES = ("clamped-free", "loaded")
+
+
+def _add_basis_option(p):
+    """--basis for a command that loads a derived model."""
+    p.add_argument("--basis", choices=BASES, default="clamped-free",
+                   help="mode-shape basis: clamped-free (default, the thesis's) or loaded "
+                   "(tip-loaded modes; `flexarm derive --n N --basis loaded` first)")
+
+
 def _add_case_options(p):
-    """The options :func:`cli_args.case_setup` reads: CASE, --n, --t-end, --set, --params, --design-params."""
+    """The options :func:`cli_args.case_setup` reads: CASE, --n, --t-end, --set, --params, --design-params;
+    and --basis."""
     p.add_argument("case", help="case id, see `flexarm cases`")
     p.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
     p.add_argument("--t-end", type=float, default=None, help="simulated time, s (default the case's)")
@@ -31,6 +42,7 @@ def _add_case_options(p):
                    "and --set apply on top")
     p.add_argument("--design-params", metavar="FILE.toml", default=None,
                    help="parameters of the arm the controller is designed for (default nominal)")
+    _add_basis_option(p)
 
 
 def _add_sweep_options(p, samples: bool):
@@ -46,8 +58,7 @@ def _add_sweep_options(p, samples: bool):
                        help="Monte-Carlo: N points uniform in the --vary ranges (COUNT optional)")
         p.add_argument("--seed", type=int, default=0, help="Monte-Carlo seed (default 0)")
     p.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
-    p.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
-                   help="mode-shape basis (default clamped-free, the thesis's)")
+    _add_basis_option(p)
     p.add_argument("--t-end", type=float, default=None, help="simulated time, s (default the case's)")
     p.add_argument("--design-params", metavar="FILE.toml", default=None,
                    help="parameters of the arm the controller is designed for (default nominal)")
@@ -71,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="examples:\n  flexarm derive --n 3\n  flexarm derive --n 2 --basis loaded",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     d.add_argument("--n", type=int, required=True, help="modes per link")
-    d.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
+    d.add_argument("--basis", choices=BASES, default="clamped-free",
                    help="mode-shapes: clamped-free (default, generated/nN) or loaded (tip-loaded "
                    "cantilever modes lumped at the nominal arm, generated/nN-loaded)")
     d.set_defaults(func=_cmd_derive)
@@ -80,9 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "holding torque and locked-joint elastic frequencies.",
                        epilog="example: flexarm frequencies --n 2 --json")
     f.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
-    f.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
-                   help="mode-shape basis: clamped-free (default, the thesis's) or loaded "
-                   "(tip-loaded modes; `flexarm derive --n N --basis loaded` first)")
+    _add_basis_option(f)
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.set_defaults(func=_cmd_frequencies)
     c = sub.add_parser("cases", help="list the thesis cases by id",
@@ -104,9 +113,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="adaptive controller's zero-order-hold rate, Hz (chapter 5; default 1e6)")
     s.add_argument("--stabiliser-method", choices=["place", "lqr"], default="place",
                    help="chapter 5 stabiliser: pole shift -|Re|-2 (default) or the LQR fallback")
-    s.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
-                   help="mode-shape basis: clamped-free (default, the thesis's) or loaded "
-                   "(tip-loaded modes; `flexarm derive --n N --basis loaded` first)")
     s.add_argument("--out", default=None,
                    help="write CSV, JSON, PNG and <CASE>-poles.png (stabiliser poles) into this folder")
     s.add_argument("--json", action="store_true", help="print one JSON object")
@@ -142,9 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     li.add_argument("--kind", choices=["inverse", "plant"], default="inverse",
                     help="inverse (3.23, default) or plant (5.22)")
     li.add_argument("--n", type=int, default=2, help="modes per link (default 2)")
-    li.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
-                    help="mode-shape basis: clamped-free (default, the thesis's) or loaded "
-                    "(tip-loaded modes; `flexarm derive --n N --basis loaded` first)")
+    _add_basis_option(li)
     li.add_argument("--params", metavar="FILE.toml", default=None,
                     help="arm parameters from a file (default nominal)")
     li.add_argument("--closed-loop", action="store_true",
@@ -159,8 +163,6 @@ def build_parser() -> argparse.ArgumentParser:
                         "and gravity (+X) pointing down.",
                         epilog="example: flexarm animate 3B --out arm.gif --exaggerate 20 --fps 15")
     _add_case_options(an)
-    an.add_argument("--basis", choices=["clamped-free", "loaded"], default="clamped-free",
-                    help="mode-shape basis (default clamped-free, the thesis's)")
     an.add_argument("--out", required=True, metavar="FILE.gif", help="GIF file to write")
     an.add_argument("--exaggerate", type=float, default=10.0,
                     help="deflection exaggeration factor (default 10; 1 = true scale)")
