@@ -4,7 +4,7 @@ The model reports only tip deflections, so the shape of each link is rebuilt
 here from the modal coordinates q (``trajectory.z[:, 2:]``) with the run's basis
 (clamped-free mode shapes of MODEL.md, or the loaded basis's tip-body modes),
 normalised so that int_0^L phi_j^2 dx = L
-(the normalisation is integrated here, by Gauss-Legendre quadrature, not taken
+(the normalisation is integrated in :mod:`.shapes`, by Gauss-Legendre quadrature, not taken
 from the derivation).  Geometry (MODEL.md): a point x of link 1 sits at
 R(theta1) (x, w1(x)); of link 2 at p_tip1 + R(a2) (x, w2(x)) with
 a2 = theta1 + w1'(L1) + theta2.  X points down, so the picture shows Y to the
@@ -17,65 +17,14 @@ from __future__ import annotations
 
 import os
 import tempfile
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
+from .shapes import CLAMPED_FREE, ModeShapes, basis_ratios, mode_shapes  # noqa: F401 (re-exported)
+
 __all__ = ["ModeShapes", "mode_shapes", "basis_ratios", "arm_points", "tip_deflections",
            "frame_indices", "write_animation"]
-
-
-class ModeShapes:
-    """phi_j(xi), phi_j'(xi) (d/dxi) of the first n modes of one link, xi = x / L in [0, 1].
-
-    Clamped-free, or (``mass_ratio``, ``inertia_ratio`` > 0) the loaded basis's tip-body modes.
-    """
-
-    def __init__(self, n: int, mass_ratio: float = 0.0, inertia_ratio: float = 0.0):
-        from derive.modes import modal_constants
-        mc = (modal_constants(n) if mass_ratio == 0 and inertia_ratio == 0
-              else modal_constants(n, mass_ratio, inertia_ratio))
-        self.n = n
-        self.b = np.array([float(b) for b in mc.roots])
-        self.sigma = np.array([float(s) for s in mc.sigma])
-        xg, wg = np.polynomial.legendre.leggauss(200)
-        xi = 0.5 * (xg + 1.0)
-        raw = self._raw(xi)
-        self.scale = 1.0 / np.sqrt(0.5 * (wg @ raw**2))  # int_0^1 Phi^2 dxi = 1
-
-    def _raw(self, xi) -> np.ndarray:
-        bx = np.outer(np.atleast_1d(xi), self.b)
-        return (np.cosh(bx) - np.cos(bx)
-                - self.sigma * (np.sinh(bx) - np.sin(bx)))
-
-    def phi(self, xi) -> np.ndarray:
-        """(len(xi), n) mode values."""
-        return self._raw(xi) * self.scale
-
-    def dphi(self, xi) -> np.ndarray:
-        """(len(xi), n) derivatives with respect to xi."""
-        bx = np.outer(np.atleast_1d(xi), self.b)
-        return self.scale * self.b * (np.sinh(bx) + np.sin(bx)
-                                      - self.sigma * (np.cosh(bx) - np.cos(bx)))
-
-
-@lru_cache(maxsize=None)
-def mode_shapes(n: int, mass_ratio: float = 0.0, inertia_ratio: float = 0.0) -> ModeShapes:
-    return ModeShapes(n, mass_ratio, inertia_ratio)
-
-
-#: Tip-body ratios (mass, inertia) per link: the clamped-free basis.
-CLAMPED_FREE = ((0.0, 0.0), (0.0, 0.0))
-
-
-def basis_ratios(n: int, basis: str = "clamped-free") -> tuple:
-    """Per-link (mass_ratio, inertia_ratio) of a basis, from its model's manifest."""
-    if basis == "clamped-free":
-        return CLAMPED_FREE
-    from .model import load_model
-    links = load_model(n, basis=basis).manifest["basis"]["links"]
-    return tuple((float(li["mass_ratio"]), float(li["inertia_ratio"])) for li in links)
 
 
 def _rot(a, x, w):

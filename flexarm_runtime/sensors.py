@@ -13,11 +13,11 @@ quantisation rounds each channel to a multiple of its step.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import quad
+
+from .shapes import manifest_ratios, mode_shapes
 
 
 __all__ = ["Sensors", "output_matrix", "root_curvature_coefficients", "N_OUTPUTS"]
@@ -79,44 +79,24 @@ class Sensors:
         return np.maximum(self.sigma**2 + self.steps**2 / 12.0, fl**2)
 
 
-@lru_cache(maxsize=None)
 def root_curvature_coefficients(n: int, mass_ratio: float = 0.0,
-                                inertia_ratio: float = 0.0) -> tuple[float, ...]:
-    """Phi_j''(0) of the dimensionless modes (normalised int_0^1 Phi^2 = 1) of one link.
+                                inertia_ratio: float = 0.0) -> np.ndarray:
+    """Phi_j''(0) of one link's dimensionless modes (normalised int_0^1 Phi^2 = 1), (n,).
 
     ``mass_ratio``, ``inertia_ratio``: the tip body of the loaded basis (0, 0: clamped-free).
-    Both bases share the form Phi = cosh - cos - sigma (sinh - sin) with the derivation's
-    roots b and sigma, so Phi''(0) = 2 b^2 / norm; the norm is integrated here by scipy,
-    independently of the derivation's quadrature.  ``w''(0) = sum_j Phi_j''(0) q_j / L^2``.
+    ``w''(0) = sum_j Phi_j''(0) q_j / L^2``.
     """
-    from derive.modes import modal_constants
-    mc = modal_constants(n) if mass_ratio == 0 and inertia_ratio == 0 else \
-        modal_constants(n, mass_ratio, inertia_ratio)
-    out = []
-    for b, sigma in zip(mc.roots, mc.sigma):
-        b, sigma = float(b), float(sigma)
-        phi = lambda x: np.cosh(b * x) - np.cos(b * x) - sigma * (np.sinh(b * x) - np.sin(b * x))  # noqa: E731
-        norm = np.sqrt(quad(lambda x: phi(x) ** 2, 0, 1, limit=200, epsabs=0, epsrel=1e-13)[0])
-        out.append(2 * b**2 / norm)        # Phi''(0) = b^2 (1 + 1) before normalisation
-    return tuple(out)
+    return mode_shapes(n, mass_ratio, inertia_ratio).ddphi(0.0)[0]
 
 
 def output_matrix(model, p) -> np.ndarray:
     """C (4, 2k) with y = C (z, zd) for the model's basis and the arm ``p`` (lengths)."""
-    basis = model.manifest.get("basis", {"name": "clamped-free"})
-    name = basis.get("name") if isinstance(basis, dict) else basis
+    ratios = manifest_ratios(model.manifest)
     n, k = model.n, model.k
-    if name == "clamped-free":
-        ratios = [(0.0, 0.0), (0.0, 0.0)]
-    elif name == "loaded":
-        ratios = [(float(li["mass_ratio"]), float(li["inertia_ratio"])) for li in basis["links"]]
-    else:
-        raise ValueError(f"strain gauges know the clamped-free and loaded bases, the model "
-                         f"uses {name!r}")
     C = np.zeros((N_OUTPUTS, 2 * k))
     C[0, 0] = C[1, 1] = 1.0
-    C[2, 2:2 + n] = np.asarray(root_curvature_coefficients(n, *ratios[0])) / p.L1**2
-    C[3, 2 + n:2 + 2 * n] = np.asarray(root_curvature_coefficients(n, *ratios[1])) / p.L2**2
+    C[2, 2:2 + n] = root_curvature_coefficients(n, *ratios[0]) / p.L1**2
+    C[3, 2 + n:2 + 2 * n] = root_curvature_coefficients(n, *ratios[1]) / p.L2**2
     return C
 
 
