@@ -51,21 +51,26 @@ def test_kalman_gain_solves_the_discrete_riccati_equation(setup):
     assert np.max(np.abs(d.error_poles)) < 1
 
 
+def _fd_root_curvatures(mc, h=1e-4):
+    """Phi_j''(0) of the modes (b_j, sigma_j) of ``mc`` by a one-sided second difference at
+    the clamped root (Phi(0) = Phi'(0) = 0), normalised by mpmath quadrature."""
+    out = []
+    with mpmath.workdps(30):
+        for b, s in zip(mc.roots, mc.sigma):
+            phi = lambda x: (mpmath.cosh(b * x) - mpmath.cos(b * x)  # noqa: E731
+                             - s * (mpmath.sinh(b * x) - mpmath.sin(b * x)))
+            norm = mpmath.sqrt(mpmath.quad(lambda x: phi(x) ** 2, [0, 1]))
+            out.append(float((2 * phi(0) - 5 * phi(h) + 4 * phi(2 * h) - phi(3 * h)) / h**2 / norm))
+    return np.array(out)
+
+
 def test_strain_rows_are_the_root_curvature_of_the_modes(setup):
     """C's strain rows against w''(0) by finite differences of the derivation's mode shapes."""
     model, p, _ = setup
     C = output_matrix(model, p)
-    mc = modal_constants(2)
-    h = 1e-4
-    with mpmath.workdps(30):
-        for j, (b, s) in enumerate(zip(mc.roots, mc.sigma)):
-            phi = lambda x: (mpmath.cosh(b * x) - mpmath.cos(b * x)  # noqa: E731
-                             - s * (mpmath.sinh(b * x) - mpmath.sin(b * x)))
-            norm = mpmath.sqrt(mpmath.quad(lambda x: phi(x) ** 2, [0, 1]))
-            # one-sided second difference at the clamped root (phi(0) = phi'(0) = 0)
-            d2 = float((2 * phi(0) - 5 * phi(h) + 4 * phi(2 * h) - phi(3 * h)) / h**2 / norm)
-            assert C[2, 2 + j] * p.L1**2 == pytest.approx(d2, rel=1e-6)
-            assert C[3, 4 + j] * p.L2**2 == pytest.approx(d2, rel=1e-6)
+    d2 = _fd_root_curvatures(modal_constants(2))
+    np.testing.assert_allclose(C[2, 2:4] * p.L1**2, d2, rtol=1e-6)
+    np.testing.assert_allclose(C[3, 4:6] * p.L2**2, d2, rtol=1e-6)
     assert C[0, 0] == C[1, 1] == 1.0 and np.count_nonzero(C) == 6
 
 
@@ -74,18 +79,10 @@ def test_strain_rows_of_the_loaded_basis_and_an_observer_on_it():
     model = load_model(2, basis="loaded")
     p = ArmParams.nominal()
     C = output_matrix(model, p)
-    h = 1e-4
-    for row, link, L in ((2, model.manifest["basis"]["links"][0], p.L1),
-                         (3, model.manifest["basis"]["links"][1], p.L2)):
-        mc = modal_constants(2, link["mass_ratio"], link["inertia_ratio"])
-        with mpmath.workdps(30):
-            for j, (b, s) in enumerate(zip(mc.roots, mc.sigma)):
-                phi = lambda x: (mpmath.cosh(b * x) - mpmath.cos(b * x)  # noqa: E731
-                                 - s * (mpmath.sinh(b * x) - mpmath.sin(b * x)))
-                norm = mpmath.sqrt(mpmath.quad(lambda x: phi(x) ** 2, [0, 1]))
-                d2 = float((2 * phi(0) - 5 * phi(h) + 4 * phi(2 * h) - phi(3 * h)) / h**2 / norm)
-                col = 2 + j if row == 2 else 4 + j
-                assert C[row, col] * L**2 == pytest.approx(d2, rel=1e-6)
+    links = model.manifest["basis"]["links"]
+    for row, cols, link, L in ((2, slice(2, 4), links[0], p.L1), (3, slice(4, 6), links[1], p.L2)):
+        d2 = _fd_root_curvatures(modal_constants(2, link["mass_ratio"], link["inertia_ratio"]))
+        np.testing.assert_allclose(C[row, cols] * L**2, d2, rtol=1e-6)
     assert not np.allclose(C, output_matrix(load_model(2), p))
     r = simulate("3A", t_end=0.2, basis="loaded",
                  hardware=Hardware(sample_rate=20_000.0, observer="luenberger"))
