@@ -97,10 +97,14 @@ def _chapter5_law_step(model, ps, xs, ze, zde, c, ref, T, design: AdaptiveDesign
     return u, memory
 
 
+def _lag_decay(t_rel, tau):
+    """exp(-t/tau) of the first-order motor lag (0: no lag, the command acts at once)."""
+    return ca.if_else(tau > 0, ca.exp(-t_rel / ca.fmax(tau, 1e-300)), 0)
+
+
 def _lagged_rhs(f_plant, y, p, u_cmd, ua0, tau, t_rel):
     """Plant RHS at t_rel into a substep whose motors start at ua0 and aim at u_cmd."""
-    decay = ca.if_else(tau > 0, ca.exp(-t_rel / ca.fmax(tau, 1e-300)), 0)
-    return f_plant(y, u_cmd + (ua0 - u_cmd) * decay, p)
+    return f_plant(y, u_cmd + (ua0 - u_cmd) * _lag_decay(t_rel, tau), p)
 
 
 def _advance(f_plant, y, ua, p, u_cmd, tau, span, n_sub):
@@ -109,8 +113,7 @@ def _advance(f_plant, y, ua, p, u_cmd, tau, span, n_sub):
     for _ in range(n_sub):
         ua0 = ua
         y = rk4_hold(lambda yy, tt: _lagged_rhs(f_plant, yy, p, u_cmd, ua0, tau, tt), y, h)
-        decay = ca.if_else(tau > 0, ca.exp(-h / ca.fmax(tau, 1e-300)), 0)
-        ua = u_cmd + (ua0 - u_cmd) * decay
+        ua = u_cmd + (ua0 - u_cmd) * _lag_decay(h, tau)
     return y, ua
 
 

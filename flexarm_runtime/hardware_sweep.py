@@ -118,11 +118,7 @@ def hardware_limit_figure(reports: list[dict], path):
     import matplotlib.pyplot as plt
     from .output import save_figure
     fig, ax = plt.subplots(figsize=(6.5, 4))
-    top = 0.0
-    for i, rep in enumerate(reports):
-        rows = sorted(rep["rows"], key=lambda r: r["value"])
-        top = max([top] + [r["t_settle"] or 0 for r in rows])
-    top = top * 1.1 or 1.0
+    top = 1.1 * max(r["t_settle"] or 0 for rep in reports for r in rep["rows"]) or 1.0
     for i, rep in enumerate(reports):
         rows = sorted(rep["rows"], key=lambda r: r["value"])
         c = f"C{i}"
